@@ -1,0 +1,122 @@
+"""``autoserl-bench interventions``: the three interventions driven on the kinematic stand-in cell.
+
+Scripted policies stand in for a learner at its worst (standing still, pushing into a jam,
+drifting away, acting at random) and the table shows what each intervention setting does about
+them. No physics engine is involved; it is the quickest end-to-end check of the library.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from autoserl.intervention import AutoIntervention, InterventionConfig, InterventionWrapper
+from benchmark.kinematic import KinematicInsertionEnv, record_demo
+
+Policy = Callable[[int, dict, np.random.Generator], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    policy: Policy
+    start_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def scenarios(demo) -> list[Scenario]:
+    zero = np.zeros(6, dtype=np.float32)
+    return [
+        Scenario("demo replay", lambda t, o, r: demo.actions[t] if t < len(demo) else zero),
+        Scenario("demo replay, 3 mm off", lambda t, o, r: demo.actions[t] if t < len(demo)
+                 else zero, (0.003, 0.0, 0.0)),
+        Scenario("standing still", lambda t, o, r: zero),
+        Scenario("push down, 3 mm off", lambda t, o, r: np.array([0, 0, -0.5, 0, 0, 0]),
+                 (0.003, 0.0, 0.0)),
+        Scenario("drifting away (+x)", lambda t, o, r: np.array([0.3, 0, 0, 0, 0, 0])),
+        Scenario("random", lambda t, o, r: r.uniform(-1, 1, 6)),
+    ]
+
+
+SETTINGS = {
+    "autoserl": InterventionConfig(termination=False),
+    "no window": InterventionConfig(window=False, termination=False),
+    "no recovery": InterventionConfig(recovery=False, termination=False),
+    "off": None,
+}
+
+
+def rollout(demo, scenario: Scenario, config: InterventionConfig | None, seed: int):
+    ctl = AutoIntervention(demo, config or InterventionConfig())
+    env = InterventionWrapper(KinematicInsertionEnv(start_offset=scenario.start_offset), ctl,
+                              enabled=config is not None)
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    trace, kinds = [obs["state"]["tcp_pose"][:3].copy()], []
+    for t in range(300):
+        obs, _, terminated, truncated, info = env.step(scenario.policy(t, obs, rng))
+        trace.append(obs["state"]["tcp_pose"][:3].copy())
+        kinds.append(info["intervention"])
+        if terminated or truncated:
+            break
+    return {"success": bool(info["success"]), "steps": t + 1,
+            "window": kinds.count("window"), "recovery": kinds.count("recovery"),
+            "recoveries": ctl.episode.recoveries, "trace": np.array(trace), "kinds": kinds}
+
+
+def run(args: argparse.Namespace) -> int:
+    demo = record_demo()
+    print(f"kinematic cell, demo of {len(demo)} steps, recover points {demo.recover_points}, "
+          f"th1={InterventionConfig.th1} th2={InterventionConfig.th2} "
+          f"l_stag={InterventionConfig.l_stag}")
+    header = f"{'policy':<24}{'setting':<13}{'success':>8}{'steps':>7}{'window':>8}" \
+             f"{'recovery':>9}{'recoveries':>11}"
+    print(header)
+    print("-" * len(header))
+    results = {}
+    for scenario in scenarios(demo):
+        for setting, config in SETTINGS.items():
+            r = rollout(demo, scenario, config, args.seed)
+            results[(scenario.name, setting)] = r
+            print(f"{scenario.name:<24}{setting:<13}{'yes' if r['success'] else 'no':>8}"
+                  f"{r['steps']:>7}{r['window']:>8}{r['recovery']:>9}{r['recoveries']:>11}")
+    if args.plot:
+        plot(demo, results, args.plot)
+        print(f"plot written to {args.plot}")
+    return 0
+
+
+def plot(demo, results, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = ["standing still", "push down, 3 mm off", "drifting away (+x)"]
+    fig, axes = plt.subplots(1, len(names), figsize=(5 * len(names), 4.5))
+    colours = {"none": "tab:blue", "window": "tab:orange", "recovery": "tab:red"}
+    for ax, name in zip(axes, names):
+        ax.plot(demo.positions[:, 0] * 1000, demo.positions[:, 2] * 1000, "k--", lw=1,
+                label="demo")
+        r = results[(name, "autoserl")]
+        tr = r["trace"] * 1000
+        for kind, colour in colours.items():
+            idx = [i for i, k in enumerate(r["kinds"]) if k == kind]
+            ax.scatter(tr[1:][idx, 0], tr[1:][idx, 2], s=8, c=colour, label=kind)
+        ax.axhline(0.0, color="grey", lw=0.8)
+        ax.set_title(f"{name}: {'success' if r['success'] else 'failure'} in {r['steps']} steps")
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("z (mm)")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("interventions", help="drive the interventions on the kinematic cell",
+                       description=__doc__)
+    p.add_argument("--seed", type=int, default=40, help="seed of the random policy")
+    p.add_argument("--plot", metavar="PNG", help="save x–z traces coloured by intervention kind")
+    p.set_defaults(func=run)

@@ -1,0 +1,49 @@
+"""The command lines, run as a user runs them: in a subprocess, through the installed scripts."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+from benchmark.kinematic import record_demo
+
+BIN = Path(sys.executable).parent
+
+
+def run(*args):
+    return subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_interventions_table_and_plot(tmp_path):
+    out = run("autoserl-bench", "interventions", "--plot", str(tmp_path / "iv.png"))
+    assert out.returncode == 0, out.stderr
+    lines = [line for line in out.stdout.splitlines() if line.startswith("push down, 3 mm off")]
+    by_setting = {line[24:37].strip(): line.split()[-5:] for line in lines}
+    assert by_setting["autoserl"][0] == "yes"  # recovery frees the jam
+    assert by_setting["no recovery"][0] == "no"
+    assert by_setting["off"][0] == "no"
+    assert len(lines) == 4  # one row per setting
+    assert (tmp_path / "iv.png").stat().st_size > 10_000
+
+
+def test_demo_info_and_errors(tmp_path):
+    path = record_demo().save(tmp_path / "demo.npz")
+    out = run("autoserl", "demo", "info", str(path))
+    assert out.returncode == 0 and "recover points  rp0=" in out.stdout
+    out = run("autoserl", "demo", "set-recover-points", str(path), "9", "3")
+    assert out.returncode == 2 and "rp0 < rp1" in out.stderr and "Traceback" not in out.stderr
+    out = run("autoserl", "demo", "set-recover-points", str(path), "3", "9")
+    assert out.returncode == 0
+    from autoserl.demo import Demonstration
+    assert Demonstration.load(path).recover_points == (3, 9)
+    bad = tmp_path / "bad.npz"
+    bad.write_text("not a demo")
+    out = run("autoserl", "demo", "info", str(bad))
+    assert out.returncode == 2 and "not an .npz archive" in out.stderr
+
+
+def test_help_lists_commands():
+    out = run("autoserl-bench", "--help")
+    assert out.returncode == 0 and "interventions" in out.stdout
+    out = run("autoserl-bench", "no-such-command")
+    assert out.returncode == 2 and "invalid choice" in out.stderr
