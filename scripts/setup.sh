@@ -7,6 +7,7 @@ cd "$(dirname "$0")/.."
 
 PYTHON=${PYTHON:-python3}
 VENV=${VENV:-.venv}
+case $VENV in /*) VENV_ABS=$VENV ;; *) VENV_ABS=$(pwd)/$VENV ;; esac
 
 install_vulkan() {
   # SAPIEN 3.0.3 rejects Debian 12's lavapipe (Mesa 22); Mesa 25 from backports works.
@@ -35,8 +36,15 @@ if [ ! -x "$VENV/bin/python" ]; then
   "$PYTHON" -m venv "$VENV"
 fi
 # torch==2.13.0 is pinned in pyproject.toml: pip takes the CPU wheel; see docs/install.md.
+# (The grep only hides this machine's pip-config noise; pip's own exit status decides.)
+set +e
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e '.[dev]' 2>&1 \
-  | grep -v "is ignored: it is neither a file nor a directory" || true
-"$VENV/bin/python" -c "import autoserl, benchmark, real" \
-  || { echo "setup: the install failed; see the pip output above" >&2; exit 1; }
+  | grep -v "is ignored: it is neither a file nor a directory"
+status=${PIPESTATUS[0]}
+set -e
+if [ "$status" != 0 ]; then
+  echo "setup: pip install failed (exit $status); see its output above" >&2; exit 1
+fi
+(cd / && "$VENV_ABS/bin/python" -c "import autoserl, benchmark, real, sapien, mani_skill, torch, ompl, pytest") \
+  || { echo "setup: the environment is incomplete; see the pip output above" >&2; exit 1; }
 echo "setup: ready ($VENV)"
