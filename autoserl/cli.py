@@ -13,6 +13,7 @@ from autoserl import __version__
 
 COMMAND_MODULES = [
     "demo",
+    "train",
 ]
 
 

@@ -108,13 +108,15 @@ def quat_from_rotvec(rotvec: np.ndarray) -> np.ndarray:
 
 def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
     """Logarithm map: unit quaternion xyzw → rotation vector with angle in ``[0, π]``."""
-    q = np.asarray(q, dtype=np.float64)
+    q = normalize_quat(q)
     q = np.where(q[..., 3:4] < 0, -q, q)  # same rotation, shortest angle
     xyz, w = q[..., :3], np.clip(q[..., 3:4], -1.0, 1.0)
     s = np.linalg.norm(xyz, axis=-1, keepdims=True)
     angle = 2.0 * np.arctan2(s, w)
     small = s < 1e-9
-    k = np.where(small, 2.0 / np.where(w == 0, 1.0, w), angle / np.where(small, 1.0, s))
+    # np.where evaluates both branches; the unused one may overflow for degenerate input.
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        k = np.where(small, 2.0 / np.where(w == 0, 1.0, w), angle / np.where(small, 1.0, s))
     return xyz * k
 
 

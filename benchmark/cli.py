@@ -14,6 +14,10 @@ import sys
 # Modules under benchmark/commands/, one subcommand (or group) each.
 COMMAND_MODULES = [
     "interventions",
+    "assets",
+    "demo",
+    "speed",
+    "plan",
 ]
 
 

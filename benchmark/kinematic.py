@@ -211,3 +211,32 @@ def record_demo(env: KinematicInsertionEnv | None = None, pause_steps: int = 6) 
         action_scale=env.config.action_scale, observations=stacked, rewards=rewards,
         metadata={"task": "kinematic_insertion", "robot": "kinematic", "recorder": "scripted"})
 
+
+
+# --- task provider (see autoserl.tasks) ------------------------------------------------------
+
+TASKS = ("kinematic_insertion",)
+
+
+def make_env(task: str = "kinematic_insertion", obs_mode: str = "state", seed: int | None = None,
+             **options) -> KinematicInsertionEnv:
+    """The kinematic cell under the task-provider interface (state observations only)."""
+    if task not in TASKS:
+        raise ValueError(f"unknown kinematic task {task!r}; this module provides {TASKS}")
+    if obs_mode != "state":
+        raise ValueError("the kinematic cell has state observations only (obs_mode='state')")
+    env = KinematicInsertionEnv(**options)
+    if seed is not None:
+        env.reset(seed=seed)
+    return env
+
+
+def load_demo(task: str = "kinematic_insertion") -> Demonstration:
+    make_env(task)  # validates the name
+    return record_demo()
+
+
+def record_demos(task: str, n: int, seed: int) -> list[Demonstration]:
+    """``n`` demos of the scripted expert with different pause lengths (a human's variation)."""
+    rng = np.random.default_rng(seed)
+    return [record_demo(pause_steps=int(rng.integers(2, 10))) for _ in range(n)]

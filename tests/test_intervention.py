@@ -298,6 +298,18 @@ def test_planning_failure_skips_the_intervention(demo):
     assert ctl.training.history[-1]["steps"] == len(log)
 
 
+def test_failed_window_plan_waits_before_planning_again(demo):
+    planner = RecordingPlanner(None, fail=True)
+    cfg = InterventionConfig(recovery=False, plan_retry_steps=10)
+    ctl = AutoIntervention(demo, cfg, planner=planner)
+    ctl.reset()
+    events = [ctl.step(demo.tcp_poses[0]).event for _ in range(60)]
+    failed = [i for i, e in enumerate(events) if e == "plan-failed"]
+    assert len(failed) >= 2
+    assert all(b - a >= 10 for a, b in zip(failed, failed[1:]))
+    assert len(planner.calls) == len(failed)
+
+
 def test_reference_prefix_shifts_recover_points(demo):
     ctl = AutoIntervention(demo, InterventionConfig(keep_active=True))
     prefix = np.repeat(demo.tcp_poses[:1], 5, axis=0)

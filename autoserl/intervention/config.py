@@ -25,6 +25,13 @@ class InterventionConfig:
         blocked_translation: a move also ends when its last step moved the TCP less than this (m)
             ...
         blocked_rotation: ... and less than this (rad): the robot is blocked (DESIGN.md).
+        recovery_settle: the move to ``rp0`` goes on past ``th1`` until within this (m), or for
+            at most ``max_settle_steps`` more steps: the replay that follows is open-loop, and a
+            compliant arm that reached ``th1`` at full speed is still moving and ~1 mm off —
+            more than an insertion's clearance (measured on the simulated Franka tasks).
+        max_settle_steps: see ``recovery_settle``.
+        plan_retry_steps: after a failed plan for a window move, steps before the window may
+            plan again (a planner that finds no path spends its whole time budget each try).
     """
 
     th1: float = 0.005
@@ -37,12 +44,20 @@ class InterventionConfig:
     keep_active: bool = False
     blocked_translation: float = 0.001
     blocked_rotation: float = 0.01
+    recovery_settle: float = 0.0005
+    max_settle_steps: int = 10
+    plan_retry_steps: int = 10
 
     def __post_init__(self) -> None:
-        for name in ("th1", "th2", "blocked_translation", "blocked_rotation"):
+        for name in ("th1", "th2", "blocked_translation", "blocked_rotation", "recovery_settle"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0):
                 raise ValueError(f"InterventionConfig.{name} must be a positive number, got "
+                                 f"{value!r}")
+        for name in ("plan_retry_steps", "max_settle_steps"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 0):
+                raise ValueError(f"InterventionConfig.{name} must be an integer >= 0, got "
                                  f"{value!r}")
         for name in ("l_stag", "l_term"):
             value = getattr(self, name)

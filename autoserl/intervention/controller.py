@@ -114,6 +114,7 @@ class AutoIntervention:
         self.move: Move | None = None
         self.recovery: Recovery | None = None
         self.episode = EpisodeStats()
+        self._window_plan_after = 0  # episode step before which no window move is planned
 
     def end_episode(self, success: bool) -> bool:
         """Close the episode; returns True when this episode fired the termination rule."""
@@ -177,13 +178,14 @@ class AutoIntervention:
             if event == "window-blocked":
                 return Decision("none", None, cpoint, event=event)  # this step the policy acts
 
-        if cfg.window:
+        if cfg.window and self.episode.steps >= self._window_plan_after:
             go, pipoint, _ = self.window.should_intervene(pose[:3], cpoint, cfg.th2)
             if go:
                 return self._start_window_move(pose, cpoint, pipoint)
         return Decision("none", None, cpoint, event=event)
 
-    def _plan(self, pose: np.ndarray, goal: np.ndarray) -> tuple[Move | None, str]:
+    def _plan(self, pose: np.ndarray, goal: np.ndarray, settle_tolerance: float | None = None
+              ) -> tuple[Move | None, str]:
         result = self.planner.plan(pose, goal)
         if not result.ok:
             self.episode.plan_failures += 1
@@ -191,11 +193,13 @@ class AutoIntervention:
             return None, result.reason
         cfg = self.config
         return Move(result.poses, self.scale, cfg.th1, cfg.blocked_translation,
-                    cfg.blocked_rotation), ""
+                    cfg.blocked_rotation, settle_tolerance=settle_tolerance,
+                    max_settle_steps=cfg.max_settle_steps), ""
 
     def _start_window_move(self, pose: np.ndarray, cpoint: int, pipoint: int) -> Decision:
         move, _ = self._plan(pose, self.reference.poses[pipoint])
         if move is None:
+            self._window_plan_after = self.episode.steps + self.config.plan_retry_steps
             return Decision("none", None, cpoint, pipoint, event="plan-failed")
         action = move.next_action(pose)
         if action is None:  # already within th1 of the target
@@ -206,7 +210,8 @@ class AutoIntervention:
 
     def _start_recovery(self, pose: np.ndarray, cpoint: int) -> Decision:
         self.stagnation.clear()
-        move, _ = self._plan(pose, self.reference.poses[self.reference.rp0])
+        move, _ = self._plan(pose, self.reference.poses[self.reference.rp0],
+                             settle_tolerance=self.config.recovery_settle)
         if move is None:
             return Decision("none", None, cpoint, event="plan-failed")
         self.recovery = Recovery(move, self.reference.replay_actions)
@@ -250,6 +255,7 @@ class AutoIntervention:
                     "move": rec.move.state_dict(), "phase": rec.phase, "replayed": rec.replayed,
                 },
                 "stats": vars(self.episode).copy(),
+                "window_plan_after": self._window_plan_after,
             },
         }
 
@@ -275,3 +281,4 @@ class AutoIntervention:
             self.recovery.phase = rec["phase"]
             self.recovery.replayed = int(rec["replayed"])
         self.episode = EpisodeStats(**ep["stats"])
+        self._window_plan_after = int(ep.get("window_plan_after", 0))

@@ -34,6 +34,8 @@ class Move:
         th1: float,
         blocked_translation: float,
         blocked_rotation: float,
+        settle_tolerance: float | None = None,
+        max_settle_steps: int = 10,
     ):
         path = np.asarray(path, dtype=np.float64)
         if path.ndim != 2 or path.shape[1] != 7 or len(path) == 0:
@@ -43,6 +45,9 @@ class Move:
         self.th1 = th1
         self.blocked_translation = blocked_translation
         self.blocked_rotation = blocked_rotation
+        self.settle_tolerance = settle_tolerance
+        self.max_settle_steps = max_settle_steps
+        self.settle_steps = 0
         self.waypoint = 0
         self.last_pose: np.ndarray | None = None
         self.steps = 0
@@ -64,9 +69,17 @@ class Move:
     def next_action(self, pose: np.ndarray) -> np.ndarray | None:
         """The action for this step, or ``None`` once the move is over (see ``outcome``)."""
         if self.reached(pose):
-            self.outcome = "reached"
-            return None
-        if self.blocked(pose):
+            # A settling move (the one an open-loop replay starts from) goes on from th1 until
+            # it is within settle_tolerance: a compliant arm reaching th1 at full speed is still
+            # moving and a millimetre off, more than an insertion's clearance.
+            tol = self.settle_tolerance
+            if (tol is None or float(translation_distance(pose, self.goal)) < tol
+                    or self.settle_steps >= self.max_settle_steps):
+                self.outcome = "reached"
+                return None
+            self.settle_steps += 1
+            self.waypoint = len(self.path) - 1
+        elif self.blocked(pose):
             self.outcome = "blocked"
             return None
         target = self.path[self.waypoint]
@@ -81,12 +94,16 @@ class Move:
             "waypoint": self.waypoint,
             "last_pose": None if self.last_pose is None else self.last_pose.tolist(),
             "steps": self.steps,
+            "settle_tolerance": self.settle_tolerance,
+            "settle_steps": self.settle_steps,
         }
 
     @classmethod
     def from_state_dict(cls, state: dict, scale: ActionScale, th1: float,
                         blocked_translation: float, blocked_rotation: float) -> "Move":
-        move = cls(np.asarray(state["path"]), scale, th1, blocked_translation, blocked_rotation)
+        move = cls(np.asarray(state["path"]), scale, th1, blocked_translation, blocked_rotation,
+                   settle_tolerance=state.get("settle_tolerance"))
+        move.settle_steps = int(state.get("settle_steps", 0))
         move.waypoint = int(state["waypoint"])
         move.last_pose = None if state["last_pose"] is None else np.asarray(state["last_pose"])
         move.steps = int(state["steps"])

@@ -1,0 +1,175 @@
+"""``autoserl train`` and ``autoserl eval``: the one trainer on any registered task.
+
+Examples::
+
+    autoserl train --task plug_insertion --run-dir runs/plug --steps 5000      # AutoSERL, 1 demo
+    autoserl train --task plug_insertion --method serl --num-demos 20 --run-dir runs/plug-serl
+    autoserl train --run-dir runs/plug --resume                               # continue a run
+    autoserl eval runs/plug --episodes 50
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from dataclasses import asdict, fields
+from pathlib import Path
+
+from autoserl import tasks
+from autoserl.demo import Demonstration
+from autoserl.intervention import InterventionConfig
+from autoserl.learner import SACConfig
+from autoserl.trainer import TrainConfig, Trainer
+
+RUN_CONFIG = "run_config.json"
+METHODS = ("autoserl", "serl")
+
+
+def _add_dataclass_args(parser: argparse.ArgumentParser, cls, prefix: str = "",
+                        skip: tuple[str, ...] = ()) -> None:
+    group = parser.add_argument_group(cls.__name__)
+    for f in fields(cls):
+        if f.name in skip or f.type not in ("int", "float", "bool", int, float, bool):
+            continue
+        flag = "--" + (prefix + f.name).replace("_", "-")
+        if f.type in ("bool", bool):
+            group.add_argument(flag, dest=prefix + f.name, default=None,
+                               action=argparse.BooleanOptionalAction, help=f"default {f.default}")
+        else:
+            kind = int if f.type in ("int", int) else float
+            group.add_argument(flag, dest=prefix + f.name, type=kind, default=None,
+                               help=f"default {f.default}")
+
+
+def _overrides(args: argparse.Namespace, cls, prefix: str = "") -> dict:
+    out = {}
+    for f in fields(cls):
+        value = getattr(args, prefix + f.name, None)
+        if value is not None:
+            out[f.name] = value
+    return out
+
+
+def _run_config(args: argparse.Namespace) -> dict:
+    run_dir = Path(args.run_dir)
+    saved = run_dir / RUN_CONFIG
+    if args.resume and saved.is_file():
+        config = json.loads(saved.read_text())
+        if args.steps is not None:  # extending a run's budget is the one change allowed
+            config["train"]["total_steps"] = args.steps
+        return config
+    if args.resume:
+        raise ValueError(f"--resume: {saved} not found; start the run without --resume")
+    if saved.is_file():
+        raise ValueError(f"{run_dir} already holds a run; pass --resume to continue it or "
+                         f"choose another --run-dir")
+    if not args.task:
+        raise ValueError("--task is required for a new run (known tasks: "
+                         f"{', '.join(tasks.task_names())})")
+    train = _overrides(args, TrainConfig, "")
+    if args.steps is not None:
+        train["total_steps"] = args.steps
+    return {
+        "task": args.task,
+        "method": args.method,
+        "obs_mode": args.obs,
+        "planner": args.planner,
+        "num_demos": args.num_demos,
+        "demo_files": args.demo or [],
+        "env_options": json.loads(args.env_options) if args.env_options else {},
+        "train": asdict(TrainConfig(**train)),
+        "sac": SACConfig(**_overrides(args, SACConfig, "sac_")).to_dict(),
+        "interventions": (asdict(InterventionConfig(**_overrides(args, InterventionConfig, "iv_")))
+                          if args.method == "autoserl" else None),
+    }
+
+
+def build_trainer(config: dict, run_dir: Path, progress: bool = True) -> Trainer:
+    task = config["task"]
+    if config["demo_files"]:
+        demos = [Demonstration.load(p) for p in config["demo_files"]]
+    else:
+        demos = tasks.record_demos(task, config["num_demos"], config["train"]["seed"])
+    env_kwargs = {"obs_mode": config["obs_mode"], **config["env_options"]}
+    env = tasks.make_env(task, **env_kwargs)
+    eval_env = tasks.make_env(task, **env_kwargs)
+    train = TrainConfig(**{**config["train"], "progress": progress})
+    iv = config["interventions"]
+    planner = None
+    if iv is not None and config.get("planner", "task") == "task":
+        planner = tasks.make_planner(task, env)
+    return Trainer(env, demos, run_dir,
+                   interventions=InterventionConfig(**iv) if iv is not None else None,
+                   sac=SACConfig.from_dict(config["sac"]), config=train, eval_env=eval_env,
+                   planner=planner)
+
+
+def train(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    run_dir = Path(args.run_dir)
+    config = _run_config(args)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    trainer = build_trainer(config, run_dir, progress=not args.no_progress)
+    if args.resume:
+        if trainer.resume():
+            print(f"resumed {run_dir} at step {trainer.step} (episode {trainer.episode})")
+        else:
+            print(f"no checkpoint in {run_dir} yet: starting from step 0")
+    (run_dir / RUN_CONFIG).write_text(json.dumps(config, indent=2))
+    result = trainer.run()
+    last = result.evaluations[-1] if result.evaluations else None
+    print(f"{'interrupted' if result.interrupted else 'done'}: {result.steps} env steps, "
+          f"{result.episodes} episodes, {result.wall_time:.0f} s"
+          + (f", last evaluation {last['successes']}/{last['episodes']}" if last else "")
+          + (f", interventions terminated at step {result.terminated_at_step}"
+             if result.terminated_at_step else ""))
+    return 130 if result.interrupted else 0
+
+
+def evaluate_checkpoint(args: argparse.Namespace) -> int:
+    run_dir = Path(args.run_dir)
+    saved = run_dir / RUN_CONFIG
+    if not saved.is_file():
+        raise ValueError(f"{saved} not found: pass the run directory `autoserl train` wrote")
+    config = json.loads(saved.read_text())
+    config["train"]["eval_episodes"] = args.episodes
+    trainer = build_trainer(config, run_dir, progress=False)
+    if not trainer.resume():
+        raise ValueError(f"{run_dir} holds no checkpoint yet")
+    result = trainer.run_evaluation()
+    print(f"{config['task']} ({config['method']}, step {trainer.step}): {result}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train SERL or AutoSERL on a task",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", help="task name (see `autoserl tasks`)")
+    p.add_argument("--run-dir", required=True, help="checkpoints, metrics and logs go here")
+    p.add_argument("--method", choices=METHODS, default="autoserl",
+                   help="autoserl: interventions on; serl: none (default autoserl)")
+    p.add_argument("--obs", choices=("state", "image"), default="state")
+    p.add_argument("--planner", choices=("task", "straight"), default="task",
+                   help="intervention moves: the task's planner (OMPL for the simulated tasks) "
+                        "or straight slerp paths (default task)")
+    p.add_argument("--num-demos", type=int, default=1,
+                   help="demonstrations in the demo buffer (the first drives the interventions)")
+    p.add_argument("--demo", action="append", metavar="PATH",
+                   help="demo file(s) to use instead of the task's own")
+    p.add_argument("--steps", type=int, help="env-step budget (TrainConfig.total_steps)")
+    p.add_argument("--env-options", metavar="JSON", help="extra make_env options as JSON")
+    p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_dataclass_args(p, TrainConfig, skip=("total_steps", "progress"))
+    _add_dataclass_args(p, InterventionConfig, prefix="iv_")
+    _add_dataclass_args(p, SACConfig, prefix="sac_")
+    p.set_defaults(func=train)
+
+    e = sub.add_parser("eval", help="evaluate a run's checkpoint with interventions off")
+    e.add_argument("run_dir", help="a run directory written by `autoserl train`")
+    e.add_argument("--episodes", type=int, default=50)
+    e.set_defaults(func=evaluate_checkpoint)
+
+    t = sub.add_parser("tasks", help="list the tasks `autoserl train --task` accepts")
+    t.set_defaults(func=lambda args: print("\n".join(tasks.task_names())) or 0)

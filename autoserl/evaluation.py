@@ -1,0 +1,68 @@
+"""The paper's evaluation protocol: interventions off, deterministic policy, ``k/50`` success."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+
+@dataclass
+class EvalResult:
+    """Outcome of an evaluation: ``successes`` of ``episodes``, with per-episode details."""
+
+    successes: int
+    episodes: int
+    lengths: list[int] = field(default_factory=list)
+    returns: list[float] = field(default_factory=list)
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / max(1, self.episodes)
+
+    def __str__(self) -> str:
+        mean_len = float(np.mean(self.lengths)) if self.lengths else float("nan")
+        return f"{self.successes}/{self.episodes} successes, mean length {mean_len:.1f} steps"
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """Seed of one episode's reset, so any episode can be reproduced (and a resumed run
+    continues with the episodes it would have had)."""
+    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
+
+
+def evaluate(
+    policy: Callable[[Any], np.ndarray],
+    env: Any,
+    episodes: int = 50,
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+) -> EvalResult:
+    """Run ``episodes`` episodes of ``policy(obs) -> action`` on ``env`` with no intervention.
+
+    ``env`` must not be wrapped by an enabled :class:`~autoserl.intervention.InterventionWrapper`
+    (evaluation never intervenes). Each episode resets with its own seed, so the env's reset
+    perturbations differ between episodes: 50 episodes are 50 samples.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if getattr(env, "enabled", False) and hasattr(env, "controller"):
+        raise ValueError("evaluation must not intervene: pass the unwrapped env or a wrapper "
+                         "with enabled=False")
+    result = EvalResult(0, episodes)
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=episode_seed(seed, ep))
+        total, steps, info = 0.0, 0, {}
+        while True:
+            obs, reward, terminated, truncated, info = env.step(policy(obs))
+            total += float(reward)
+            steps += 1
+            if terminated or truncated:
+                break
+        result.successes += int(bool(info.get("success")))
+        result.lengths.append(steps)
+        result.returns.append(total)
+        if progress is not None:
+            progress(ep + 1, result.successes)
+    return result

@@ -1,0 +1,271 @@
+"""The SAC agent in the style of SERL/RLPD: batched critic ensemble, automatic temperature.
+
+One **full update** computes, on one batch and the same parameters (as SERL does):
+
+* critic loss: ``mean_e (Q_e(s, a) − y)²`` with ``y = r + γ·(1 − terminated)·min_{e∈K} Q̄_e(s', a')``,
+  ``a' ~ π(s')``, ``Q̄`` the target ensemble and ``K`` all critics or a random subsample;
+* actor loss: ``mean(α·log π(ã|s) − mean_e Q_e(s, ã))``, ``ã ~ π(s)`` (critic weights detached);
+* temperature loss: ``α·(−mean log π(ã|s) − H_target)``;
+
+then one backward pass, one (fused) Adam step over all three parameter groups, and a fused soft
+update of the target critic. A **critic-only update** skips the actor and temperature.
+:meth:`SACAgent.train_step` does ``critic_actor_ratio − 1`` critic-only updates and one full one.
+
+Updates return their metrics as 0-d tensors, never calling ``.item()``: convert them only when
+logging (:func:`metrics_to_floats`, one host sync for all of them).
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, Callable, Mapping
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from autoserl.learner.buffers import Batch, ReplayBuffer
+from autoserl.learner.config import SACConfig
+from autoserl.learner.networks import EnsembleCritic, TanhGaussianActor, random_shift
+from autoserl.learner.spec import IMAGES, ObsSpec, flatten_obs, unflatten_obs
+
+CHECKPOINT_VERSION = 1
+
+
+def metrics_to_floats(metrics: Mapping[str, Tensor]) -> dict[str, float]:
+    """Update metrics (0-d tensors) → Python floats, with one device-to-host transfer."""
+    if not metrics:
+        return {}
+    values = torch.stack([v.detach().float().reshape(()) for v in metrics.values()]).tolist()
+    return dict(zip(metrics.keys(), values))
+
+
+def _adam(groups: list[dict[str, Any]], device: torch.device) -> torch.optim.Adam:
+    """Adam over several parameter groups, fused where this torch supports it (CPU and CUDA in
+    torch >= 2.4), else the multi-tensor ``foreach`` implementation."""
+    try:
+        return torch.optim.Adam(groups, fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return torch.optim.Adam(groups, foreach=device.type == "cuda")
+
+
+class SACAgent:
+    """SAC with a batched critic ensemble over dict observations.
+
+    Args:
+        obs_spec: the observation layout (``ObsSpec.from_space(env.observation_space)``).
+        action_dim: size of the action in ``[-1, 1]`` (6 for the DESIGN.md delta pose).
+        config: hyperparameters (:class:`SACConfig`, defaults from the paper and HIL-SERL).
+        seed: seeds the network initialisation and the agent's own sampling generator.
+    """
+
+    def __init__(self, obs_spec: ObsSpec, action_dim: int, config: SACConfig | None = None,
+                 seed: int | None = None):
+        self.config = config = config or SACConfig()
+        self.obs_spec = obs_spec
+        self.action_dim = int(action_dim)
+        self.device = config.resolved_device()
+        if config.num_threads is not None:
+            torch.set_num_threads(config.num_threads)
+        for key in config.image_keys:
+            obs_spec.image_shape(key)  # raises with the fields listed if a camera is missing
+        init_seed = int(np.random.SeedSequence(seed).generate_state(1)[0])
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(init_seed)
+            self.actor = TanhGaussianActor(obs_spec, self.action_dim, config).to(self.device)
+            self.critic = EnsembleCritic(obs_spec, self.action_dim, config).to(self.device)
+        self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
+        self.log_temperature = nn.Parameter(
+            torch.tensor(float(np.log(config.init_temperature)), device=self.device))
+        self.target_entropy = config.resolved_target_entropy(self.action_dim)
+        self.optimizer = _adam([
+            {"params": list(self.critic.parameters()), "lr": config.critic_lr, "name": "critic"},
+            {"params": list(self.actor.parameters()), "lr": config.actor_lr, "name": "actor"},
+            {"params": [self.log_temperature], "lr": config.temperature_lr,
+             "name": "temperature"},
+        ], self.device)
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(init_seed + 1)
+        self._critic_params = list(self.critic.parameters())
+        self._target_params = list(self.target_critic.parameters())
+        self.num_updates = 0
+        """Gradient steps taken (critic-only and full)."""
+
+    # --- construction helpers ----------------------------------------------------------------
+
+    @classmethod
+    def from_env(cls, env: Any, config: SACConfig | None = None, seed: int | None = None
+                 ) -> "SACAgent":
+        """An agent for a gymnasium env's Dict observation space and Box action space."""
+        return cls(ObsSpec.from_space(env.observation_space), int(np.prod(env.action_space.shape)),
+                   config, seed)
+
+    @property
+    def temperature(self) -> Tensor:
+        """α, detached (0-d tensor)."""
+        return self.log_temperature.detach().exp()
+
+    def fit_state_normalizer(self, buffer: "ReplayBuffer") -> tuple[Tensor, Tensor]:
+        """Standardize the flat state (sorted keys) with the mean and std of ``buffer``'s
+        observations — typically the demo buffer, once, before training. Dims whose std is below
+        ``config.state_norm_min_std`` use that floor; results are clipped to
+        ``±config.state_norm_clip``. Saved in :meth:`state_dict`. Returns ``(mean, std)``.
+
+        Absolute base-frame poses vary by millimetres around a large offset, and a constant
+        quaternion would dominate the proprio encoder's input without this."""
+        flat = np.concatenate([
+            buffer.stored_observations(f"state/{k}").reshape(buffer.size, -1)
+            for k in self.obs_spec.state_keys], axis=1).astype(np.float64)
+        mean = torch.as_tensor(flat.mean(axis=0), dtype=torch.float32, device=self.device)
+        std = torch.as_tensor(np.maximum(flat.std(axis=0), self.config.state_norm_min_std),
+                              dtype=torch.float32, device=self.device)
+        for net in (self.actor.encoder, self.critic, self.target_critic):
+            net.normalizer.set(mean, std, self.config.state_norm_clip)
+        return mean, std
+
+    # --- acting ------------------------------------------------------------------------------
+
+    def obs_to_tensors(self, obs: Mapping[str, Any], batched: bool = False) -> dict[str, Any]:
+        """A numpy observation (unbatched unless ``batched``) → nested dict of device tensors
+        in the storage dtypes the networks read (float32, uint8 images)."""
+        flat = flatten_obs(obs)
+        out = {}
+        for path, shape, dtype in self.obs_spec.fields:
+            try:
+                value = flat[path]
+            except KeyError:
+                raise KeyError(f"observation lacks {path!r}; the agent was built for "
+                               f"{list(self.obs_spec.paths)}") from None
+            t = torch.as_tensor(np.asarray(value, dtype=dtype), device=self.device)
+            out[path] = t if batched else t.reshape(1, *shape)
+        return unflatten_obs(out)
+
+    @torch.no_grad()
+    def act(self, obs: Mapping[str, Any], deterministic: bool = False) -> np.ndarray:
+        """The policy's action for one unbatched numpy observation: ``(A,)`` float32 in
+        ``[-1, 1]``; sampled, or ``tanh(mean)`` when ``deterministic``."""
+        action, _ = self.actor(self.obs_to_tensors(obs), deterministic, self.generator)
+        return action[0].cpu().numpy().astype(np.float32)
+
+    @torch.no_grad()
+    def act_batch(self, obs: Mapping[str, Any], deterministic: bool = False) -> Tensor:
+        """Actions ``(B, A)`` for a batch of tensor observations (as in :class:`Batch`)."""
+        return self.actor(obs, deterministic, self.generator)[0]
+
+    # --- learning ----------------------------------------------------------------------------
+
+    def _augment(self, obs: Mapping[str, Any]) -> Mapping[str, Any]:
+        if not self.config.image_keys or self.config.image_pad <= 0:
+            return obs
+        images = dict(obs[IMAGES])
+        for key in self.config.image_keys:
+            images[key] = random_shift(images[key], self.config.image_pad, self.generator)
+        return {**obs, IMAGES: images}
+
+    def _target_members(self) -> Tensor | None:
+        k, e = self.config.critic_subsample_size, self.config.critic_ensemble_size
+        if k is None or k == e:
+            return None
+        return torch.randperm(e, device=self.device, generator=self.generator)[:k]
+
+    def update(self, batch: Batch, *, update_actor: bool = True) -> dict[str, Tensor]:
+        """One gradient step on ``batch``: the critic always, the actor and temperature too when
+        ``update_actor``. Returns detached 0-d tensors (``critic_loss``, ``q_mean``,
+        ``target_q_mean``, and with the actor ``actor_loss``, ``temperature_loss``,
+        ``temperature``, ``entropy``)."""
+        cfg = self.config
+        obs, next_obs = self._augment(batch.observations), self._augment(batch.next_observations)
+        alpha = self.log_temperature.detach().exp()
+        with torch.no_grad():
+            next_actions, next_log_prob = self.actor(next_obs, generator=self.generator)
+            members = self._target_members()
+            next_q = self.target_critic(next_obs, next_actions, members).amin(dim=0)
+            if cfg.backup_entropy:
+                next_q = next_q - alpha * next_log_prob
+            target = batch.rewards + cfg.discount * (1.0 - batch.terminated) * next_q
+        features = self.critic.encode(obs)
+        if update_actor:
+            actions, log_prob = self.actor(obs, generator=self.generator)
+            q, q_pi = self.critic.q_and_policy_q(features, batch.actions, actions)
+        else:
+            q = self.critic.head(features, batch.actions)
+        critic_loss = (q - target).square().mean()
+        loss = critic_loss
+        metrics = {"critic_loss": critic_loss.detach(), "q_mean": q.detach().mean(),
+                   "target_q_mean": target.mean()}
+        if update_actor:
+            q_pi = q_pi.mean(dim=0) if cfg.actor_q_aggregate == "mean" else q_pi.amin(dim=0)
+            actor_loss = (alpha * log_prob - q_pi).mean()
+            entropy = -log_prob.detach().mean()
+            temperature_loss = self.log_temperature.exp() * (entropy - self.target_entropy)
+            loss = loss + actor_loss + temperature_loss
+            metrics.update(actor_loss=actor_loss.detach(),
+                           temperature_loss=temperature_loss.detach(), temperature=alpha,
+                           entropy=entropy)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        with torch.no_grad():
+            torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)
+        self.num_updates += 1
+        return metrics
+
+    def train_step(self, sample: Callable[[], Batch]) -> dict[str, Tensor]:
+        """One learner step: ``critic_actor_ratio − 1`` critic-only updates and one full update,
+        each on a fresh batch from ``sample()`` (e.g. a :class:`MixedSampler`). Returns the full
+        update's metrics."""
+        for _ in range(self.config.critic_actor_ratio - 1):
+            self.update(sample(), update_actor=False)
+        return self.update(sample(), update_actor=True)
+
+    # --- checkpoints -------------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue exactly: networks, target critic, temperature, the
+        optimizer (all groups), the update count and the sampling generator, plus the config
+        and observation layout (so :meth:`from_state_dict` can rebuild the agent)."""
+        return {
+            "version": CHECKPOINT_VERSION,
+            "config": self.config.to_dict(),
+            "obs_spec": self.obs_spec.to_dict(),
+            "action_dim": self.action_dim,
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "target_critic": self.target_critic.state_dict(),
+            "log_temperature": self.log_temperature.detach().clone(),
+            "optimizer": self.optimizer.state_dict(),
+            "num_updates": self.num_updates,
+            "generator": self.generator.get_state(),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s output into this agent (same layout and action size)."""
+        if state.get("version") != CHECKPOINT_VERSION:
+            raise ValueError(f"agent checkpoint version {state.get('version')!r}; this AutoSERL "
+                             f"reads {CHECKPOINT_VERSION}")
+        if ObsSpec.from_dict(state["obs_spec"]) != self.obs_spec:
+            raise ValueError("the checkpoint's observation layout differs from this agent's: "
+                             f"{state['obs_spec']} vs {self.obs_spec.to_dict()}")
+        if int(state["action_dim"]) != self.action_dim:
+            raise ValueError(f"the checkpoint's action size {state['action_dim']} differs from "
+                             f"this agent's {self.action_dim}")
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.target_critic.load_state_dict(state["target_critic"])
+        with torch.no_grad():
+            self.log_temperature.copy_(state["log_temperature"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.num_updates = int(state["num_updates"])
+        self.generator.set_state(state["generator"].cpu())
+
+    @classmethod
+    def from_state_dict(cls, state: Mapping[str, Any], device: str | None = None) -> "SACAgent":
+        """Rebuild an agent from :meth:`state_dict`'s output (``device`` overrides the saved
+        config's, e.g. ``"cpu"`` to evaluate a GPU-trained checkpoint)."""
+        values = dict(state["config"])
+        if device is not None:
+            values["device"] = device
+        agent = cls(ObsSpec.from_dict(state["obs_spec"]), int(state["action_dim"]),
+                    SACConfig.from_dict(values))
+        agent.load_state_dict(state)
+        return agent

@@ -1,0 +1,553 @@
+"""The one training loop: collect, store, update, evaluate — for any env keeping the contract.
+
+The same :class:`Trainer` drives a simulated task or the real robot: it only needs a gymnasium
+env with DESIGN.md's dict observations, 6-D normalized actions and ``info["success"]``. With an
+:class:`~autoserl.intervention.InterventionConfig` it runs AutoSERL (the env is wrapped by the
+intervention wrapper); with ``interventions=None`` it is SERL.
+
+What goes where (DESIGN.md): policy transitions go to the replay buffer; intervention transitions,
+stored with the executed action, go to both buffers; a 300-step truncation is not terminal.
+
+Checkpoints (policy, optimizers, buffers, intervention state including termination, counters,
+random generators) are written every ``checkpoint_every`` steps at the next episode end, at the end
+of the run and on Ctrl-C; :meth:`Trainer.resume` continues with the same step count, buffers and
+intervention state. Each episode resets with a seed derived from ``(seed, episode)``.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import copy
+import contextlib
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import torch
+
+from autoserl.checkpoint import find_checkpoint, load_checkpoint, save_checkpoint
+from autoserl.demo import Demonstration
+from autoserl.evaluation import EvalResult, episode_seed, evaluate
+from autoserl.intervention import AutoIntervention, InterventionConfig, InterventionWrapper
+from autoserl.learner import DemoBuffer, MixedSampler, ReplayBuffer, SACAgent, SACConfig
+from autoserl.learner.sac import metrics_to_floats
+from autoserl.learner.spec import ObsSpec
+from autoserl.planning.base import Planner
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class TrainConfig:
+    """Budget and bookkeeping of one training run.
+
+    Args:
+        total_steps: env steps to collect (8 real minutes at 10 Hz ≈ 4,800).
+        learning_starts: env steps before the first update, so the replay half of a batch has
+            something to draw from.
+        updates_per_step: learner steps per env step (each does the SAC config's
+            critic-to-actor ratio of gradient updates).
+        eval_every: evaluate (interventions off) every this many env steps; 0 disables.
+        eval_episodes: episodes per evaluation (the paper's protocol: 50).
+        checkpoint_every: write a checkpoint at the first episode end past every multiple.
+        buffer_capacity: transitions each buffer holds.
+        seed: seeds the agent, the buffers and every episode's reset.
+        log_every: write learner metrics every this many env steps.
+        progress: show a progress bar.
+        async_learner: run the learner in a background thread while the env steps (SERL's
+            actor/learner split inside one process): the env never waits for an update, which
+            is what a 10 Hz robot needs and what halves a simulated run's wall-clock on two
+            cores. The actor acts with a copy of the policy refreshed every ``sync_every``
+            steps. Not bit-for-bit reproducible; the default synchronous loop is.
+        sync_every: env steps between policy refreshes in ``async_learner`` mode (SERL: 50).
+        learner_threads: torch threads of the learner (0 keeps torch's default).
+    """
+
+    total_steps: int = 5_000
+    learning_starts: int = 100
+    updates_per_step: int = 1
+    eval_every: int = 1_000
+    eval_episodes: int = 50
+    checkpoint_every: int = 1_000
+    buffer_capacity: int = 100_000
+    seed: int = 40
+    log_every: int = 100
+    progress: bool = True
+    async_learner: bool = False
+    sync_every: int = 50
+    learner_threads: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("total_steps", "eval_episodes", "checkpoint_every", "buffer_capacity",
+                     "log_every", "updates_per_step", "sync_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("learning_starts", "eval_every"):
+            if int(getattr(self, name)) < 0:
+                raise ValueError(f"TrainConfig.{name} must be >= 0, got {getattr(self, name)}")
+
+
+@dataclass
+class TrainResult:
+    steps: int
+    episodes: int
+    evaluations: list[dict] = field(default_factory=list)
+    terminated_at_step: int | None = None
+    interrupted: bool = False
+    wall_time: float = 0.0
+
+
+class CsvLog:
+    """Append-only CSV with a fixed header (a resumed run appends to the same file)."""
+
+    def __init__(self, path: Path, fields: Sequence[str]):
+        self.path, self.fields = path, list(fields)
+        new = not path.exists() or path.stat().st_size == 0
+        self._fh = open(path, "a", newline="")
+        self._writer = csv.DictWriter(self._fh, fieldnames=self.fields, extrasaction="ignore")
+        if new:
+            self._writer.writeheader()
+
+    def write(self, row: dict) -> None:
+        self._writer.writerow(row)
+        self._fh.flush()
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def _truncate_csv(path: Path, last_step: int) -> None:
+    """Drop rows logged after the checkpoint a run resumes from (they will be logged again)."""
+    if not path.is_file():
+        return
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+        fieldnames = rows and list(rows[0].keys())
+    if not rows:
+        return
+    keep = [r for r in rows if int(float(r["step"])) <= last_step]
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fieldnames)
+        writer.writeheader()
+        writer.writerows(keep)
+    tmp.replace(path)
+
+
+def _tensorboard(run_dir: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:  # tensorboard is optional: CSVs are always written
+        return None
+    return SummaryWriter(str(run_dir / "tensorboard"))
+
+
+EPISODE_FIELDS = ["step", "episode", "return", "length", "success", "window_steps",
+                  "recovery_steps", "intervention_steps", "recoveries", "interventions_active",
+                  "wall_time"]
+EVAL_FIELDS = ["step", "episode", "successes", "episodes", "success_rate", "mean_length",
+               "wall_time"]
+LEARNER_FIELDS = ["step", "updates", "critic_loss", "actor_loss", "temperature", "entropy",
+                  "q_mean", "env_steps_per_s", "updates_per_s"]
+
+
+class Trainer:
+    """SERL / AutoSERL training on one env.
+
+    Args:
+        env: the training env (unwrapped: the trainer adds the intervention wrapper).
+        demos: demonstrations for the demo buffer; the first one also drives the interventions.
+        run_dir: where checkpoints, CSV metrics and TensorBoard logs go.
+        interventions: AutoSERL's intervention settings, or ``None`` for plain SERL.
+        sac: learner hyperparameters.
+        config: budget and bookkeeping.
+        eval_env: env for evaluation (default: ``env`` itself, with interventions off).
+        planner: planner for the intervention moves (default straight slerp path).
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        demos: Demonstration | Sequence[Demonstration],
+        run_dir: str | Path,
+        interventions: InterventionConfig | None = None,
+        sac: SACConfig | None = None,
+        config: TrainConfig | None = None,
+        eval_env: Any | None = None,
+        planner: Planner | None = None,
+    ):
+        self.demos = [demos] if isinstance(demos, Demonstration) else list(demos)
+        if not self.demos:
+            raise ValueError("training needs at least one demonstration")
+        self.config = config or TrainConfig()
+        self.sac_config = sac or SACConfig()
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.base_env = env
+        self.controller: AutoIntervention | None = None
+        if interventions is not None:
+            self.controller = AutoIntervention(self.demos[0], interventions, planner=planner)
+            self.env = InterventionWrapper(env, self.controller)
+        else:
+            self.env = env
+        self.eval_env = eval_env if eval_env is not None else env
+        seed = self.config.seed
+        spec = ObsSpec.from_space(env.observation_space)
+        self.agent = SACAgent(spec, int(np.prod(env.action_space.shape)), self.sac_config,
+                              seed=seed)
+        device = self.agent.device
+        cap = self.config.buffer_capacity
+        self.demo_buffer = DemoBuffer.from_demonstrations(self.demos, cap, obs_spec=spec,
+                                                          device=device, seed=seed + 1)
+        self.replay_buffer = ReplayBuffer(cap, spec, self.agent.action_dim, device=device,
+                                          seed=seed + 2)
+        self.step = 0
+        self.episode = 0
+        self.terminated_at_step: int | None = None
+        self.evaluations: list[dict] = []
+        self._next_checkpoint = self.config.checkpoint_every
+        self._next_eval = self.config.eval_every or None
+        self._wall_offset = 0.0
+        self._buffer_lock = threading.Lock()
+
+    # --- checkpoints -------------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "step": self.step,
+            "episode": self.episode,
+            "terminated_at_step": self.terminated_at_step,
+            "evaluations": self.evaluations,
+            "next_checkpoint": self._next_checkpoint,
+            "next_eval": self._next_eval,
+            "wall_time": self._wall_offset + (time.monotonic() - self._t0
+                                              if hasattr(self, "_t0") else 0.0),
+            "train_config": asdict(self.config),
+            "agent": self.agent.state_dict(),
+            "intervention": None if self.controller is None else self.controller.state_dict(),
+        }
+
+    def save(self) -> Path:
+        path = save_checkpoint(self.run_dir, self.state_dict(), self.demo_buffer,
+                               self.replay_buffer)
+        log.info("checkpoint at step %d → %s", self.step, path)
+        return path
+
+    def resume(self) -> bool:
+        """Load the run directory's checkpoint if there is one; returns whether it did."""
+        path = find_checkpoint(self.run_dir)
+        if path is None:
+            return False
+        state, demo_buffer, replay_buffer = load_checkpoint(path, device=self.agent.device)
+        if (state["intervention"] is None) != (self.controller is None):
+            raise ValueError(f"{path} was written by a run {'without' if self.controller else 'with'}"
+                             f" interventions; resume it with the same method")
+        self.agent.load_state_dict(state["agent"])
+        self.demo_buffer, self.replay_buffer = demo_buffer, replay_buffer
+        self.step, self.episode = int(state["step"]), int(state["episode"])
+        self.terminated_at_step = state["terminated_at_step"]
+        self.evaluations = list(state["evaluations"])
+        self._next_checkpoint, self._next_eval = state["next_checkpoint"], state["next_eval"]
+        self._wall_offset = float(state["wall_time"])
+        if self.controller is not None:
+            self.controller.load_state_dict(state["intervention"])
+        for name in ("episodes.csv", "evaluations.csv", "learner.csv"):
+            _truncate_csv(self.run_dir / name, self.step)
+        return True
+
+    # --- the loop ----------------------------------------------------------------------------
+
+    def policy(self, obs: Any) -> np.ndarray:
+        return self.agent.act(obs, deterministic=True)
+
+    def run_evaluation(self) -> EvalResult:
+        if isinstance(self.eval_env, InterventionWrapper):
+            raise ValueError("the evaluation env must not carry the intervention wrapper")
+        return evaluate(self.policy, self.eval_env, self.config.eval_episodes,
+                        seed=self.config.seed + 10_000 + len(self.evaluations))
+
+    def run(self) -> TrainResult:
+        """Train until ``total_steps`` env steps; Ctrl-C stops the robot, saves and returns."""
+        cfg = self.config
+        self._t0 = time.monotonic()
+        episodes_csv = CsvLog(self.run_dir / "episodes.csv", EPISODE_FIELDS)
+        evals_csv = CsvLog(self.run_dir / "evaluations.csv", EVAL_FIELDS)
+        learner_csv = CsvLog(self.run_dir / "learner.csv", LEARNER_FIELDS)
+        tb = _tensorboard(self.run_dir)
+        sampler = MixedSampler(self.demo_buffer, self.replay_buffer, self.sac_config.batch_size,
+                               self.sac_config.demo_fraction)
+        bar = _progress(cfg, self.step)
+        recent_success: deque[bool] = deque(maxlen=20)
+        recent_iv: deque[int] = deque(maxlen=20)
+        interrupted = False
+        previous = signal.getsignal(signal.SIGTERM)
+        signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+        rate = _Rate()
+        if cfg.learner_threads:
+            torch.set_num_threads(cfg.learner_threads)
+        learner = _LearnerThread(self, sampler, rate) if cfg.async_learner else None
+        act = learner.act if learner is not None else self.agent.act
+        metrics: dict = {}
+        try:
+            obs, _ = self.env.reset(seed=episode_seed(cfg.seed, self.episode))
+            ep_return, ep_len = 0.0, 0
+            if learner is not None:
+                learner.start()
+            while self.step < cfg.total_steps:
+                action = act(obs)
+                next_obs, reward, terminated, truncated, info = self.env.step(action)
+                executed = info.get("intervene_action", action)
+                with self._buffer_lock:
+                    self.replay_buffer.add(obs, executed, reward, next_obs, terminated,
+                                           truncated)
+                    if info.get("intervention", "none") != "none":
+                        self.demo_buffer.add(obs, executed, reward, next_obs, terminated,
+                                             truncated)
+                self.step += 1
+                ep_return += float(reward)
+                ep_len += 1
+                rate.env_steps += 1
+                if learner is not None:
+                    learner.after_env_step()
+                    metrics = learner.metrics
+                elif self.step > cfg.learning_starts:
+                    for _ in range(cfg.updates_per_step):
+                        metrics = self.agent.train_step(sampler.sample)
+                        rate.updates += 1
+                if self.step > cfg.learning_starts and self.step % cfg.log_every == 0 and metrics:
+                    row = {"step": self.step, "updates": self.agent.num_updates,
+                           **metrics_to_floats(metrics), **rate.read()}
+                    learner_csv.write(row)
+                    _tb_write(tb, "learner", row, self.step)
+                if bar is not None:
+                    bar.update(1)
+                if not (terminated or truncated):
+                    obs = next_obs
+                    continue
+                # --- episode end ---
+                success = bool(info.get("success"))
+                stats = info.get("episode_interventions", {})
+                if info.get("termination_fired"):
+                    self.terminated_at_step = self.step
+                self.episode += 1
+                row = {"step": self.step, "episode": self.episode, "return": ep_return,
+                       "length": ep_len, "success": int(success),
+                       "window_steps": stats.get("window", 0),
+                       "recovery_steps": stats.get("recovery", 0),
+                       "intervention_steps": stats.get("total", 0),
+                       "recoveries": stats.get("recoveries", 0),
+                       "interventions_active": int(bool(info.get("interventions_active"))),
+                       "wall_time": round(self._elapsed(), 2)}
+                episodes_csv.write(row)
+                _tb_write(tb, "episode", row, self.step)
+                recent_success.append(success)
+                recent_iv.append(row["intervention_steps"])
+                if bar is not None:
+                    bar.set_postfix(success=f"{np.mean(recent_success):.2f}",
+                                    iv_per_ep=f"{np.mean(recent_iv):.0f}", ep=self.episode)
+                if self._next_eval is not None and self.step >= self._next_eval:
+                    with _paused(learner):
+                        self._evaluate(evals_csv, tb)
+                if self.step >= self._next_checkpoint:
+                    while self._next_checkpoint <= self.step:
+                        self._next_checkpoint += cfg.checkpoint_every
+                    with _paused(learner):
+                        self.save()
+                obs, _ = self.env.reset(seed=episode_seed(cfg.seed, self.episode))
+                ep_return, ep_len = 0.0, 0
+        except KeyboardInterrupt:
+            interrupted = True
+            _stop_robot(self.base_env)
+            log.warning("interrupted at step %d: saving a checkpoint", self.step)
+        finally:
+            if learner is not None:
+                learner.stop()
+            signal.signal(signal.SIGTERM, previous)
+            if bar is not None:
+                bar.close()
+        if not interrupted and self._next_eval is not None and self.evaluations and \
+                self.evaluations[-1]["step"] != self.step:
+            self._evaluate(evals_csv, tb)
+        self.save()
+        for f in (episodes_csv, evals_csv, learner_csv):
+            f.close()
+        if tb is not None:
+            tb.close()
+        return TrainResult(self.step, self.episode, list(self.evaluations),
+                           self.terminated_at_step, interrupted, self._elapsed())
+
+    def _elapsed(self) -> float:
+        return self._wall_offset + time.monotonic() - self._t0
+
+    def _evaluate(self, evals_csv: CsvLog, tb) -> None:
+        while self._next_eval is not None and self._next_eval <= self.step:
+            self._next_eval += self.config.eval_every
+        result = self.run_evaluation()
+        row = {"step": self.step, "episode": self.episode, "successes": result.successes,
+               "episodes": result.episodes, "success_rate": result.success_rate,
+               "mean_length": float(np.mean(result.lengths)),
+               "wall_time": round(self._elapsed(), 2)}
+        self.evaluations.append(row)
+        evals_csv.write(row)
+        _tb_write(tb, "eval", row, self.step)
+        log.info("step %d: evaluation %s", self.step, result)
+
+
+class _LearnerThread:
+    """The learner beside the env loop: updates as data arrives, never past
+    ``updates_per_step`` learner steps per env step, and hands the actor a fresh policy copy
+    every ``sync_every`` env steps."""
+
+    def __init__(self, trainer: Trainer, sampler: MixedSampler, rate: "_Rate"):
+        self.trainer, self.sampler, self.rate = trainer, sampler, rate
+        agent = trainer.agent
+        self.policy = copy.deepcopy(agent.actor).requires_grad_(False)
+        self.generator = torch.Generator(device=agent.device)
+        self.generator.manual_seed(trainer.config.seed + 3)
+        self.metrics: dict = {}
+        self.error: BaseException | None = None
+        self._weights_lock = threading.Lock()
+        self._update_lock = threading.Lock()  # held while an update is in flight
+        self._wake = threading.Condition()
+        self._running = threading.Event()
+        self._running.set()
+        self._stop = False
+        self._thread = threading.Thread(target=self._loop, name="autoserl-learner", daemon=True)
+        self._learner_steps = 0
+
+    def start(self) -> None:
+        # Shorter GIL hand-offs: each torch op the learner issues needs the interpreter back.
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch_interval, 0.0005))
+        self._thread.start()
+
+    @torch.no_grad()
+    def act(self, obs: Any) -> np.ndarray:
+        tensors = self.trainer.agent.obs_to_tensors(obs)
+        with self._weights_lock:
+            action, _ = self.policy(tensors, False, self.generator)
+        return action[0].cpu().numpy().astype(np.float32)
+
+    def after_env_step(self) -> None:
+        if self.error is not None:
+            raise RuntimeError("the learner thread failed") from self.error
+        if self.trainer.step % self.trainer.config.sync_every == 0:
+            with self._weights_lock:
+                self.policy.load_state_dict(self.trainer.agent.actor.state_dict())
+        with self._wake:
+            self._wake.notify()
+        # Keep the update-to-data ratio: an env faster than the learner waits for it (and
+        # lets it have the interpreter) instead of running ahead on a stale policy.
+        lag_limit = self.trainer.config.sync_every
+        while (self._allowed() - self._learner_steps > lag_limit and self.error is None
+               and self._thread.is_alive()):
+            time.sleep(0.001)
+
+    def _allowed(self) -> int:
+        cfg = self.trainer.config
+        return max(0, self.trainer.step - cfg.learning_starts) * cfg.updates_per_step
+
+    def _loop(self) -> None:
+        try:
+            while True:
+                with self._wake:
+                    while not self._stop and (not self._running.is_set()
+                                              or self._learner_steps >= self._allowed()):
+                        self._wake.wait(timeout=0.1)
+                    if self._stop:
+                        return
+                with self._update_lock:
+                    if not self._running.is_set():
+                        continue
+                    with self.trainer._buffer_lock:
+                        batches = [self.sampler.sample()
+                                   for _ in range(self.trainer.agent.config.critic_actor_ratio)]
+                    it = iter(batches)
+                    self.metrics = self.trainer.agent.train_step(lambda: next(it))
+                    self._learner_steps += 1
+                    self.rate.updates += 1
+        except BaseException as exc:  # surfaced in the env loop by after_env_step
+            self.error = exc
+
+    @contextlib.contextmanager
+    def paused(self):
+        self._running.clear()
+        self._update_lock.acquire()  # an update in flight finishes before the caller reads
+        try:
+            yield
+        finally:
+            self._update_lock.release()
+            self._running.set()
+            with self._wake:
+                self._wake.notify()
+
+    def stop(self) -> None:
+        with self._wake:
+            self._stop = True
+            self._wake.notify()
+        if self._thread.is_alive():
+            self._thread.join(timeout=60)
+        if hasattr(self, "_switch_interval"):
+            sys.setswitchinterval(self._switch_interval)
+
+
+def _paused(learner: _LearnerThread | None):
+    return learner.paused() if learner is not None else contextlib.nullcontext()
+
+
+class _Rate:
+    """Env steps and learner updates per second since the last read."""
+
+    def __init__(self) -> None:
+        self.env_steps = self.updates = 0
+        self._t = time.monotonic()
+
+    def read(self) -> dict[str, float]:
+        now = time.monotonic()
+        dt = max(now - self._t, 1e-9)
+        out = {"env_steps_per_s": round(self.env_steps / dt, 1),
+               "updates_per_s": round(self.updates / dt, 1)}
+        self.env_steps = self.updates = 0
+        self._t = now
+        return out
+
+
+def _progress(cfg: TrainConfig, initial: int):
+    if not cfg.progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=cfg.total_steps, initial=initial, unit="step", dynamic_ncols=True)
+
+
+def _tb_write(tb, prefix: str, row: dict, step: int) -> None:
+    if tb is None:
+        return
+    for key, value in row.items():
+        if key not in ("step", "episode") and isinstance(value, (int, float)):
+            tb.add_scalar(f"{prefix}/{key}", value, step)
+
+
+def _raise_keyboard_interrupt(signum, frame):  # SIGTERM → the Ctrl-C path (stop, save)
+    raise KeyboardInterrupt
+
+
+def _stop_robot(env: Any) -> None:
+    """Stop the robot before anything else (real envs expose ``stop()``; sims need nothing)."""
+    target = env
+    while target is not None:
+        stop: Callable[[], Any] | None = getattr(target, "stop", None)
+        if callable(stop):
+            try:
+                stop()
+            except Exception:  # stopping must never be what crashes the shutdown
+                log.exception("stopping the robot failed")
+            return
+        target = getattr(target, "env", None)

@@ -1,0 +1,114 @@
+"""The assets the benchmark ships: which generator, which parameters, how they are decomposed.
+
+Changing a parameter here makes ``autoserl-bench assets check`` report the asset as stale until
+``autoserl-bench assets build NAME`` rebuilds it (and the new files are committed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, Callable
+
+from benchmark.assets import shapes
+
+__all__ = ["ASSET_NAMES", "SPECS", "TASK_ASSETS", "AssetSpec", "CoacdParams", "spec"]
+
+
+@dataclass(frozen=True)
+class CoacdParams:
+    """Arguments of ``coacd.run_coacd`` (CoACD 1.0.14), recorded in each fixture's manifest.
+
+    ``threshold`` is CoACD's concavity bound (relative to the mesh's size): its default 0.05 fills
+    millimetre slots. It is chosen per asset so that no part reaches into an opening by more than
+    a small fraction of the clearance (the build checks this). ``preprocess_mode="off"``: the
+    generated meshes are already closed manifolds, and CoACD's voxel remeshing (resolution 50)
+    would close the openings. CoACD is deterministic for a fixed ``seed`` (measured: same hulls,
+    byte for byte, on repeated runs and with 1 or 2 threads).
+    """
+
+    threshold: float
+    seed: int = 0
+    preprocess_mode: str = "off"
+    preprocess_resolution: int = 50
+    resolution: int = 2000
+    mcts_nodes: int = 20
+    mcts_iterations: int = 150
+    mcts_max_depth: int = 3
+    max_convex_hull: int = -1
+    merge: bool = True
+    max_ch_vertex: int = 256
+
+
+@dataclass(frozen=True)
+class AssetSpec:
+    """One asset: its generator and parameters, and ``coacd=None`` for an exact union of boxes."""
+
+    name: str
+    role: str  # "held" | "fixture"
+    make: Callable[[Any], shapes.Shape]
+    params: Any
+    coacd: CoacdParams | None = None
+    mate: str | None = None
+    # Build gate for fixtures: no convex part may reach deeper into an opening than this fraction
+    # of the clearance, and the fully inserted mate may overlap the parts by at most this volume.
+    max_intrusion_fraction: float = 0.25
+    max_overlap_m3: float = 1e-12  # 0.001 mm³
+
+    def params_dict(self) -> dict[str, Any]:
+        return _jsonable(asdict(self.params))
+
+    def decomposition_dict(self) -> dict[str, Any]:
+        if self.coacd is None:
+            return {"method": "exact_boxes"}
+        return {"method": "coacd", **asdict(self.coacd)}
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+_PLUG = shapes.PlugParams()
+_USB_PLUG = shapes.UsbPlugParams()
+
+SPECS: dict[str, AssetSpec] = {
+    s.name: s
+    for s in [
+        AssetSpec("plug", "held", shapes.plug_shape, _PLUG),
+        AssetSpec(
+            "socket",
+            "fixture",
+            shapes.socket_shape,
+            shapes.SocketParams(plug=_PLUG, clearance=0.0005),
+            coacd=CoacdParams(threshold=0.02),
+            mate="plug",
+        ),
+        AssetSpec("usb_plug", "held", shapes.usb_plug_shape, _USB_PLUG),
+        AssetSpec(
+            "usb_port",
+            "fixture",
+            shapes.usb_port_shape,
+            shapes.UsbPortParams(plug=_USB_PLUG, clearance=0.0005),
+            coacd=CoacdParams(threshold=0.01),
+            mate="usb_plug",
+        ),
+    ]
+}
+
+ASSET_NAMES: tuple[str, ...] = tuple(SPECS)
+
+# Task name (DESIGN.md) -> (held object, fixture).
+TASK_ASSETS: dict[str, tuple[str, str]] = {
+    "plug_insertion": ("plug", "socket"),
+    "usb_insertion": ("usb_plug", "usb_port"),
+}
+
+
+def spec(name: str) -> AssetSpec:
+    try:
+        return SPECS[name]
+    except KeyError:
+        raise ValueError(f"unknown asset {name!r}; known: {', '.join(ASSET_NAMES)}") from None

@@ -1,0 +1,450 @@
+"""What the two Franka insertion tasks share: the ManiSkill task class they both subclass.
+
+A task file only sets the class constants (which assets, where the TCP holds the object, the
+docstring); everything else is here, once: the scene (a table and the fixture built from its
+CoACD convex parts), the agent (:mod:`benchmark.tasks.franka`), the episode initialisation, the
+success evaluation, the contact wrench and the wrist cameras.
+
+Frames: the robot's base is the world origin (identity), so "base frame" and "world frame" are
+the same. Poses are xyz + quaternion **xyzw** (DESIGN.md); SAPIEN's wxyz appears only inside
+:func:`benchmark.tasks.franka.pose_to_sapien` / ``sapien_to_pose``.
+
+Physics: 250 Hz (25 substeps per 10 Hz control step), TGS solver, 15 position iterations,
+contact offset 2 mm (ManiSkill's default 2 cm would make millimetre gaps touch early). 250 Hz is
+the lowest rate, dividing into the 10 Hz control, at which a free plug goes fully into these
+0.5 mm clearances in the platform notes' bare-PhysX measurement (100 Hz stopped it 0.5 mm in).
+With the arm and its impedance drive here, an A/B of the closed-loop expert at 100, 250 and
+500 Hz gave the same outcomes (in at ≤ 0.5 mm lateral error for the plug, ≤ 0.3 mm for the USB
+plug, jammed from 0.7 mm; no interpenetration), so 250 Hz is a margin, kept for the notes' case;
+it costs about half the speed of 100 Hz.
+
+Episodes: ``_initialize_episode`` puts the arm at the start TCP pose by IK (pinocchio, seeded
+with the nominal reset configuration); the scene is built once, not per episode (a rebuild costs
+0.2 s: ``InsertionEnv(deterministic_resets=True)`` asks for it, see there).
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from typing import Any, ClassVar
+
+import numpy as np
+import sapien
+import sapien.physx as physx
+import torch
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils import sapien_utils
+from mani_skill.utils.structs.types import SceneConfig, SimConfig
+
+from autoserl.pose import (
+    SafetyBox,
+    compose,
+    inverse,
+    normalize_quat,
+    quat_from_rotvec,
+    quat_multiply,
+)
+from autoserl.scene import ConvexBody, SceneDescription, box_part
+from benchmark.assets import Asset, insertion_state, load_task_assets
+from benchmark.assets.library import inserted_pose
+from benchmark.tasks.franka import (
+    FINGER_GAP,
+    HeldObject,
+    HoldingPanda,
+    franka_hand_body,
+    holding_panda,
+    pose_to_sapien,
+    sapien_to_pose,
+)
+
+__all__ = ["DOWN", "InsertionTask", "sample_jitter"]
+
+_ASSETS: dict[str, tuple[Asset, Asset]] = {}
+
+# The TCP pointing down: 180° about the base x axis (xyzw); fingers close along the base y axis.
+DOWN = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def sample_jitter(rng: np.random.Generator, translation: float, rotation: float) -> tuple:
+    """A uniform offset within ±``translation`` per axis and a rotation of at most ``rotation``
+    rad about a random axis: the arm's reset repeatability."""
+    dt = rng.uniform(-translation, translation, size=3)
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    return dt, axis * rng.uniform(0.0, rotation)
+
+
+def jittered(pose: np.ndarray, dt: np.ndarray, drot: np.ndarray) -> np.ndarray:
+    quat = normalize_quat(quat_multiply(quat_from_rotvec(drot), pose[3:]))
+    return np.concatenate([pose[:3] + dt, quat])
+
+
+class InsertionTask(BaseEnv):
+    """Base of the Franka insertion tasks (see ``plug_insertion.py`` / ``usb_insertion.py``).
+
+    ManiSkill-style: build it directly or through ``gym.make`` with the registered id; the
+    contract env of DESIGN.md (numpy, unbatched, dict observations) is
+    :class:`benchmark.tasks.contract.InsertionEnv`, made by ``benchmark.make_env``.
+
+    Action: the 6-D normalized delta pose of DESIGN.md (controller ``pd_ee_impedance``, every
+    target clipped to :meth:`safety_box`). Reward: sparse, 1 on success. Success (``evaluate``):
+    the held object's tips are within ``seat_tolerance`` (1 mm) of fully seated along the
+    insertion axis and within ``lateral_tolerance`` (1 mm) of the insertion line — measured on the
+    object's pose, as :func:`benchmark.assets.insertion_state` defines depth and lateral offset.
+    Extra readings (numpy): :meth:`tcp_pose`, :meth:`tcp_velocity`, :attr:`wrench`,
+    :attr:`penetration`, :meth:`insertion_state`, :meth:`held_pose`.
+    """
+
+    SUPPORTED_ROBOTS = None
+    SUPPORTED_OBS_MODES = ("none", "state_dict", "state", "sensor_data", "any_textures")
+    SUPPORTED_REWARD_MODES = ("sparse", "none")
+
+    # --- task constants (a task file overrides the first block) ----------------------------
+    task_name: ClassVar[str] = ""
+    grasp_height: ClassVar[float] = 0.0  # TCP above the held object's origin, along its +z (m)
+    fixture_xy: ClassVar[tuple[float, float]] = (0.5, 0.0)
+    table_top: ClassVar[float] = 0.10  # m; the fixture stands on it
+    start_height: ClassVar[float] = 0.15  # reset TCP above the inserted TCP pose (m)
+    translation_low: ClassVar[tuple[float, float, float]] = (-0.03, -0.03, -0.16)
+    translation_high: ClassVar[tuple[float, float, float]] = (0.03, 0.03, 0.01)
+    rotation_range: ClassVar[float] = 0.01  # rad, per axis (paper Table A.3)
+    action_scale: ClassVar[tuple[float, float]] = (0.01, 0.06)
+    seat_tolerance: ClassVar[float] = 0.001  # success: at most this far from fully seated (m)
+    lateral_tolerance: ClassVar[float] = 0.001  # success: tip within this of the insertion line
+    engage_depth: ClassVar[float] = 0.003  # inserts this deep are engaged in the openings (m)
+    repeatability: ClassVar[tuple[float, float]] = (0.002, np.deg2rad(0.5))  # reset jitter
+    sim_freq: ClassVar[int] = 250
+    control_freq: ClassVar[int] = 10
+    camera_size: ClassVar[int] = 128
+    fixture_friction: ClassVar[float] = 0.3
+    fixture_color: ClassVar[tuple[float, float, float, float]] = (0.95, 0.95, 0.92, 1.0)
+    held_color: ClassVar[tuple[float, float, float, float]] = (0.15, 0.15, 0.15, 1.0)
+
+    def __init__(self, *args, camera_size: int | None = None, **kwargs):
+        if camera_size is not None:
+            self.camera_size = int(camera_size)
+        kwargs.setdefault("sim_backend", "physx_cpu")
+        kwargs.setdefault("control_mode", "pd_ee_impedance")
+        kwargs.setdefault("reward_mode", "sparse")
+        kwargs.pop("robot_uids", None)
+        self._wrench = np.zeros(6)
+        self._penetration = 0.0
+        self._ik_seed: np.ndarray | None = None
+        super().__init__(*args, robot_uids=self.agent_class(), **kwargs)
+
+    # --- geometry (no simulator needed) -----------------------------------------------------
+
+    @classmethod
+    def assets(cls) -> tuple[Asset, Asset]:
+        """``(held, fixture)`` from ``assets/`` (checked against their manifest once)."""
+        found = _ASSETS.get(cls.task_name)
+        if found is None:
+            found = _ASSETS[cls.task_name] = load_task_assets(cls.task_name)
+        return found
+
+    @classmethod
+    def fixture_pose(cls) -> np.ndarray:
+        """The fixture's frame (entry-face centre, +z out of the face) in the base frame."""
+        _, fixture = cls.assets()
+        top = cls.table_top + float(fixture.geometry.outer_size[2])
+        return np.array([*cls.fixture_xy, top, 0.0, 0.0, 0.0, 1.0])
+
+    @classmethod
+    def grasp(cls) -> np.ndarray:
+        """The held object's frame in the TCP frame: the TCP sits ``grasp_height`` up the body,
+        its z axis (the approach direction) along the object's −z (toward the tips)."""
+        return np.array([0.0, 0.0, cls.grasp_height, 1.0, 0.0, 0.0, 0.0])
+
+    @classmethod
+    def inserted_tcp_pose(cls) -> np.ndarray:
+        """TCP pose with the object fully inserted."""
+        _, fixture = cls.assets()
+        held_pose = inserted_pose(fixture, cls.fixture_pose())
+        return compose(held_pose, inverse(cls.grasp()))
+
+    @classmethod
+    def reset_tcp_pose(cls) -> np.ndarray:
+        """The nominal reset pose: ``start_height`` straight above the inserted pose."""
+        pose = cls.inserted_tcp_pose()
+        pose[2] += cls.start_height
+        return pose
+
+    @classmethod
+    def safety_box(cls) -> SafetyBox:
+        """Reset pose plus the paper's ranges (Tables A.2, A.3): every target is clipped to it."""
+        return SafetyBox.symmetric_rotation(
+            cls.reset_tcp_pose(), cls.translation_low, cls.translation_high, cls.rotation_range)
+
+    @classmethod
+    def held_object(cls) -> HeldObject:
+        held, _ = cls.assets()
+        inertia = np.asarray(held.inertia, dtype=np.float64)
+        moments = np.diag(inertia) if inertia.ndim == 2 else inertia
+        return HeldObject(
+            name=held.name, part_paths=tuple(str(p) for p in held.part_paths),
+            visual_path=str(held.source_mesh), grasp=cls.grasp(),
+            body_width=float(held.geometry.body_size[1]), mass=held.mass,
+            center_of_mass=tuple(float(v) for v in held.center_of_mass),
+            inertia=tuple(float(v) for v in moments),
+            color=cls.held_color)
+
+    @classmethod
+    def agent_class(cls) -> type[HoldingPanda]:
+        cache = cls.__dict__.get("_agent_cls")
+        if cache is None:
+            cache = holding_panda(f"{cls.task_name}_panda", cls.held_object(), cls.action_scale,
+                                  cls.safety_box())
+            cls._agent_cls = cache
+        return cache
+
+    @classmethod
+    def scene_description(cls) -> SceneDescription:
+        """The engine-neutral scene of DESIGN.md (what the planner's collision world is built
+        from): the fixture as its CoACD parts at its pose, the table, the held object with its
+        grasp, the Franka Hand's fingers and body as boxes in the TCP frame; the success region,
+        reset pose and safety box in ``metadata``."""
+        held, fixture = cls.assets()
+        box = cls.safety_box()
+        top = cls.table_top
+        x, y = cls.fixture_xy
+        table = ConvexBody("table", np.array([x, y, top / 2, 0, 0, 0, 1.0]),
+                           [box_part((0.4, 0.5, top))])
+        socket = ConvexBody(fixture.name, cls.fixture_pose(),
+                            mesh_files=[str(p) for p in fixture.part_paths])
+        obj = ConvexBody(held.name, cls.grasp(), mesh_files=[str(p) for p in held.part_paths])
+        return SceneDescription(
+            fixtures=[socket, table], held_object=obj, end_effector=franka_hand_body(
+                0.5 * float(held.geometry.body_size[1]) + FINGER_GAP),
+            metadata={
+                "task": cls.task_name,
+                "source": f"benchmark.tasks ({cls.__name__})",
+                "robot": "franka_panda, base at the origin; TCP link panda_hand_tcp",
+                "reset_tcp_pose": cls.reset_tcp_pose().tolist(),
+                "inserted_tcp_pose": cls.inserted_tcp_pose().tolist(),
+                "success": {"full_depth": float(fixture.geometry.full_depth),
+                            "seat_tolerance": cls.seat_tolerance,
+                            "lateral_tolerance": cls.lateral_tolerance},
+                "safety_box": {"translation_low": box.translation_low.tolist(),
+                               "translation_high": box.translation_high.tolist(),
+                               "rotation_low": box.rotation_low.tolist(),
+                               "rotation_high": box.rotation_high.tolist()},
+            })
+
+    # --- ManiSkill hooks ----------------------------------------------------------------------
+
+    @property
+    def _default_sim_config(self):
+        return SimConfig(
+            sim_freq=self.sim_freq, control_freq=self.control_freq,
+            scene_config=SceneConfig(contact_offset=0.002, solver_position_iterations=15,
+                                     solver_velocity_iterations=1))
+
+    @property
+    def _default_sensor_configs(self):
+        # Two wrist cameras on the hand, either side of the fingers, looking at the tips.
+        hand = self.agent.robot.links_map["panda_hand"]
+        size = self.camera_size
+        cams = []
+        for uid, side in (("wrist_1", 1.0), ("wrist_2", -1.0)):
+            pose = sapien_utils.look_at(eye=[side * 0.07, 0.0, 0.03], target=[0.0, 0.0, 0.14],
+                                        up=[0.0, 0.0, -1.0])
+            cams.append(CameraConfig(uid, pose, size, size, fov=1.2, near=0.01, far=2.0,
+                                     mount=hand))
+        return cams
+
+    @property
+    def _default_human_render_camera_configs(self):
+        x, y = self.fixture_xy
+        pose = sapien_utils.look_at(eye=[x + 0.22, y + 0.26, self.table_top + 0.22],
+                                    target=[x, y, self.table_top + 0.08])
+        return CameraConfig("render_camera", pose, 512, 512, fov=0.8, near=0.01, far=5.0)
+
+    def _load_agent(self, options: dict):
+        super()._load_agent(options, sapien.Pose())
+
+    def _load_scene(self, options: dict):
+        _, fixture = self.assets()
+        material = physx.PhysxMaterial(self.fixture_friction, self.fixture_friction, 0.0)
+        x, y = self.fixture_xy
+        half = [0.2, 0.25, self.table_top / 2]
+        table = self.scene.create_actor_builder()
+        table.add_box_collision(half_size=half, material=material)
+        if self.scene.can_render():
+            table.add_box_visual(half_size=half, material=sapien.render.RenderMaterial(
+                base_color=[0.55, 0.42, 0.3, 1.0]))
+        table.initial_pose = sapien.Pose([x, y, self.table_top / 2])
+        self.table = table.build_static(name="table")
+
+        builder = self.scene.create_actor_builder()
+        for path in fixture.part_paths:
+            builder.add_convex_collision_from_file(str(path), material=material)
+        if self.scene.can_render():
+            builder.add_visual_from_file(str(fixture.source_mesh), material=(
+                sapien.render.RenderMaterial(base_color=list(self.fixture_color))))
+        fp = self.fixture_pose()
+        builder.initial_pose = sapien.Pose(fp[:3], [fp[6], *fp[3:6]])
+        self.fixture = builder.build_static(name=fixture.name)
+        self._fixture_entities = {self.fixture._objs[0], self.table._objs[0]}
+
+    def _after_reconfigure(self, options):
+        super()._after_reconfigure(options)
+        robot = self.agent.robot._objs[0]
+        self._robot_entities = {link.entity for link in robot.links}
+        self._tcp_component = self.agent.controller._tcp
+        self._held_component = self.agent.held_link._objs[0]
+        self._pinocchio = robot.create_pinocchio_model()
+        names = [link.name for link in robot.links]
+        self._tcp_index = next(i for i, n in enumerate(names) if n.endswith("panda_hand_tcp"))
+        self._arm_mask = np.array([1] * 7 + [0] * (robot.dof - 7), dtype=np.int32)
+        self._prepare_insertion_geometry()
+        self._evaluation = self._evaluate_now()
+
+    def _prepare_insertion_geometry(self) -> None:
+        """Constants of :meth:`insertion_state` (the same maths as the asset library's
+        ``insertion_state``, here with 4×4 matrices to cost microseconds per step)."""
+        held, fixture = self.assets()
+        g = fixture.geometry
+        fp = self.fixture_pose()
+        self._fixture_T_inv = pose_to_sapien(fp).inv().to_transformation_matrix()
+        self._tip_offset = np.asarray(held.geometry.tip_offset, dtype=np.float64)
+        goal = compose(g.inserted_pose, np.concatenate([self._tip_offset, [0, 0, 0, 1.0]]))
+        self._tip_goal = goal[:3]
+        self._axis = np.asarray(g.insert_axis, dtype=np.float64)
+        self._entry = np.asarray(g.entry_point, dtype=np.float64)
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        start = options.get("tcp_start")
+        if start is None:
+            dt, drot = sample_jitter(self._batched_episode_rng[0], *self.repeatability)
+            start = jittered(self.reset_tcp_pose(), dt, drot)
+        qpos = self.solve_ik(np.asarray(start, dtype=np.float64))
+        self.agent.robot.set_qpos(torch.as_tensor(qpos[None], dtype=torch.float32))
+        self.agent.robot.set_qvel(torch.zeros((1, len(qpos))))
+        self._wrench = np.zeros(6)
+        self._penetration = 0.0
+        self._evaluation = self._evaluate_now()
+
+    def solve_ik(self, tcp_pose: np.ndarray) -> np.ndarray:
+        """Joint positions (arm + closed fingers) that put the TCP at ``tcp_pose``."""
+        if self._ik_seed is None:
+            seed = np.zeros(self.agent.robot._objs[0].dof)
+            seed[:7] = self.agent.keyframes["rest"].qpos[:7]
+            self._ik_seed = self._solve_ik(self.reset_tcp_pose(), seed)
+        return self._solve_ik(tcp_pose, self._ik_seed)
+
+    def _solve_ik(self, tcp_pose: np.ndarray, seed: np.ndarray) -> np.ndarray:
+        qpos, ok, err = self._pinocchio.compute_inverse_kinematics(
+            self._tcp_index, pose_to_sapien(tcp_pose), initial_qpos=seed,
+            active_qmask=self._arm_mask, max_iterations=200)
+        if not ok:
+            raise RuntimeError(f"{self.task_name}: no arm configuration reaches the TCP pose "
+                               f"{np.round(tcp_pose, 4).tolist()} (IK error {err})")
+        qpos = np.asarray(qpos, dtype=np.float64)
+        qpos[7:] = self.agent.finger_opening
+        return qpos
+
+    def _after_control_step(self):
+        self._wrench, self._penetration = self._contact_wrench()
+        self._evaluation = self._evaluate_now()
+
+    def _evaluate_now(self) -> tuple[bool, float, float]:
+        depth, lateral = self.insertion_state()
+        return self.is_success(depth, lateral), depth, lateral
+
+    @property
+    def evaluation(self) -> tuple[bool, float, float]:
+        """``(success, depth, lateral)`` at the end of the last control step (or reset)."""
+        return self._evaluation
+
+    def evaluate(self) -> dict:
+        success, depth, lateral = self._evaluation
+        return {
+            "success": torch.tensor([success]),
+            "insertion_depth": torch.tensor([depth]),
+            "lateral_offset": torch.tensor([lateral]),
+        }
+
+    def compute_sparse_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        return info["success"].float()
+
+    def _get_obs_extra(self, info: dict) -> dict:
+        return {
+            "tcp_pose": torch.as_tensor(self.tcp_pose()[None], dtype=torch.float32),
+            "tcp_wrench": torch.as_tensor(self._wrench[None], dtype=torch.float32),
+        }
+
+    # --- readings (numpy, unbatched) ----------------------------------------------------------
+
+    def tcp_pose(self) -> np.ndarray:
+        """True TCP pose, base frame, xyz + xyzw."""
+        return sapien_to_pose(self._tcp_component.entity_pose)
+
+    def tcp_velocity(self) -> np.ndarray:
+        """TCP twist in the base frame: linear (m/s) then angular (rad/s)."""
+        c = self._tcp_component
+        return np.concatenate([c.linear_velocity, c.angular_velocity]).astype(np.float64)
+
+    def held_pose(self) -> np.ndarray:
+        """The held object's frame in the base frame."""
+        return sapien_to_pose(self._held_component.entity_pose)
+
+    def insertion_state(self) -> tuple[float, float]:
+        """``(depth, lateral)`` of the held object's tips in the fixture's opening (m), as
+        :func:`benchmark.assets.insertion_state` defines them: depth of the tip centre past the
+        entry face along the insertion axis (negative above it, ``full_depth`` when seated) and
+        its distance from the insertion line."""
+        T = self._held_component.entity_pose.to_transformation_matrix()
+        tip_world = T[:3, :3] @ self._tip_offset + T[:3, 3]
+        tip = self._fixture_T_inv[:3, :3] @ tip_world + self._fixture_T_inv[:3, 3]
+        depth = float((tip - self._entry) @ self._axis)
+        off = tip - self._tip_goal
+        lateral = float(np.linalg.norm(off - (off @ self._axis) * self._axis))
+        return depth, lateral
+
+    def insertion_state_reference(self) -> tuple[float, float]:
+        """:meth:`insertion_state` through the asset library (slower; for tests)."""
+        held, fixture = self.assets()
+        return insertion_state(fixture, self.fixture_pose(), held, self.held_pose())
+
+    @cached_property
+    def full_depth(self) -> float:
+        return float(self.assets()[1].geometry.full_depth)
+
+    def is_success(self, depth: float, lateral: float) -> bool:
+        return bool(depth >= self.full_depth - self.seat_tolerance
+                    and lateral <= self.lateral_tolerance)
+
+    @property
+    def wrench(self) -> np.ndarray:
+        """External wrench on the hand, fingers and held object from contacts at the end of the
+        last control step, reduced to the TCP: force (N) then torque (N·m), base frame."""
+        return self._wrench.copy()
+
+    @property
+    def penetration(self) -> float:
+        """Deepest interpenetration (m, >= 0) between the robot and the fixture or table at the
+        end of the last control step."""
+        return self._penetration
+
+    def _contact_wrench(self) -> tuple[np.ndarray, float]:
+        impulses, positions, signs = [], [], []
+        deepest = 0.0
+        robot = self._robot_entities
+        for contact in self.scene.px.get_contacts():
+            in0 = contact.bodies[0].entity in robot
+            if in0 == (contact.bodies[1].entity in robot):
+                continue  # robot-robot or scene-scene
+            sign = 1.0 if in0 else -1.0  # impulses act on bodies[0]
+            for point in contact.points:
+                impulses.append(point.impulse)
+                positions.append(point.position)
+                signs.append(sign)
+                deepest = max(deepest, -float(point.separation))
+        if not impulses:
+            return np.zeros(6), 0.0
+        f = np.asarray(impulses, dtype=np.float64) * (
+            np.asarray(signs)[:, None] / self.scene.px.timestep)
+        r = np.asarray(positions, dtype=np.float64) - self._tcp_component.entity_pose.p
+        torque = np.cross(r, f).sum(axis=0)
+        return np.concatenate([f.sum(axis=0), torque]), deepest

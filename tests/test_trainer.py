@@ -1,0 +1,154 @@
+"""The shared trainer on the kinematic cell: buffer routing, checkpoints and exact resume."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from autoserl.checkpoint import load_checkpoint
+from autoserl.intervention import InterventionConfig
+from autoserl.learner import SACConfig
+from autoserl.trainer import TrainConfig, Trainer
+from benchmark.kinematic import KinematicInsertionEnv, record_demo
+
+BIN = Path(sys.executable).parent
+JAM = (0.003, 0.0, 0.0)
+
+
+def read_csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def small_trainer(run_dir, steps, interventions=InterventionConfig(), **train):
+    env = KinematicInsertionEnv(start_offset=JAM)
+    cfg = TrainConfig(total_steps=steps, eval_every=0, progress=False, **train)
+    return Trainer(env, record_demo(), run_dir, interventions=interventions,
+                   sac=SACConfig(batch_size=32), config=cfg)
+
+
+def test_intervention_transitions_go_to_both_buffers(tmp_path):
+    # learning_starts beyond the budget: a pure collection run, no updates
+    trainer = small_trainer(tmp_path, 700, learning_starts=10_000)
+    result = trainer.run()
+    assert result.steps == 700 and trainer.agent.num_updates == 0
+    episodes = read_csv(tmp_path / "episodes.csv")
+    assert episodes and all(int(e["intervention_steps"]) > 0 for e in episodes)
+    replay, demo_buf = trainer.replay_buffer, trainer.demo_buffer
+    assert replay.size == 700
+    n_demo = len(record_demo())
+    added_to_demo = demo_buf.size - n_demo
+    assert added_to_demo >= sum(int(e["intervention_steps"]) for e in episodes)
+    # every transition added to the demo buffer is also in the replay buffer, same action
+    demo_actions = demo_buf._actions[n_demo:demo_buf.size]
+    replay_actions = replay._actions[:replay.size]
+    replay_set = {a.tobytes() for a in replay_actions}
+    assert all(a.tobytes() in replay_set for a in demo_actions)
+    # and the replay buffer holds policy steps the demo buffer does not
+    assert replay.size > added_to_demo
+
+
+def test_truncation_is_not_terminal(tmp_path):
+    trainer = small_trainer(tmp_path, 300, interventions=None, learning_starts=10_000)
+    trainer.run()
+    replay = trainer.replay_buffer
+    assert replay._truncated[299] == 1.0 and replay._terminated[299] == 0.0
+    batch_masks = 1.0 - replay._terminated[:300]
+    assert batch_masks.min() == 1.0  # no success, so nothing stops the bootstrap
+
+
+def test_serl_run_has_no_interventions_and_eval_never_intervenes(tmp_path):
+    trainer = small_trainer(tmp_path, 120, interventions=None, learning_starts=60,
+                            eval_episodes=2)
+    trainer.run()
+    assert trainer.controller is None
+    assert trainer.demo_buffer.size == len(record_demo())
+    result = trainer.run_evaluation()
+    assert result.episodes == 2 and result.successes == 0  # an untrained policy jams
+
+
+def _train_cmd(run_dir, *extra):
+    return [str(BIN / "autoserl"), "train", "--task", "kinematic_insertion", "--run-dir",
+            str(run_dir), "--steps", "420", "--eval-every", "0", "--checkpoint-every", "150",
+            "--learning-starts", "40", "--sac-batch-size", "32", "--no-progress",
+            "--env-options", json.dumps({"start_offset": list(JAM)}), *extra]
+
+
+def test_sigkill_then_resume_continues_exactly(tmp_path):
+    """A run killed with SIGKILL and resumed ends in exactly the state of an uninterrupted run:
+    same step count, buffers, intervention state, policy weights and episode log."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    full, killed = tmp_path / "full", tmp_path / "killed"
+    subprocess.run(_train_cmd(full), check=True, capture_output=True, env=env, timeout=600)
+
+    proc = subprocess.Popen(_train_cmd(killed), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, env=env)
+    deadline = time.monotonic() + 300
+    while not (killed / "checkpoint" / "state.pt").exists():
+        assert proc.poll() is None, "the run ended before its first checkpoint"
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    state, demo_buf, replay = load_checkpoint(killed)
+    step = state["step"]
+    assert 150 <= step < 420
+    assert replay.size == step  # the checkpoint is consistent with its step count
+    rows = read_csv(killed / "episodes.csv")
+
+    out = subprocess.run([str(BIN / "autoserl"), "train", "--run-dir", str(killed), "--resume",
+                          "--no-progress"], capture_output=True, text=True, env=env,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert f"resumed {killed} at step {step}" in out.stdout
+
+    a, a_demo, a_replay = load_checkpoint(full)
+    b, b_demo, b_replay = load_checkpoint(killed)
+    assert a["step"] == b["step"] == 420
+    assert a["intervention"] == b["intervention"]
+    for name, tensor in a["agent"]["actor"].items():
+        assert torch.equal(tensor, b["agent"]["actor"][name]), name
+    assert a_replay.size == b_replay.size and a_demo.size == b_demo.size
+    np.testing.assert_array_equal(a_replay._actions, b_replay._actions)
+    strip = [{k: v for k, v in r.items() if k != "wall_time"}
+             for r in read_csv(full / "episodes.csv")]
+    again = [{k: v for k, v in r.items() if k != "wall_time"}
+             for r in read_csv(killed / "episodes.csv")]
+    assert strip == again  # no episode lost or logged twice
+    assert len(rows) >= 1
+
+
+def test_sigterm_stops_and_checkpoints(tmp_path):
+    run_dir = tmp_path / "run"
+    cmd = _train_cmd(run_dir)
+    cmd[cmd.index("--steps") + 1] = "100000"
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not (run_dir / "episodes.csv").exists() or not read_csv(run_dir / "episodes.csv"):
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted" in out
+    state, _, replay = load_checkpoint(run_dir)
+    assert replay.size == state["step"] > 0
+
+
+def test_resume_refuses_a_different_method(tmp_path):
+    trainer = small_trainer(tmp_path, 50, learning_starts=10_000)
+    trainer.run()
+    other = small_trainer(tmp_path, 50, interventions=None)
+    with pytest.raises(ValueError, match="written by a run with interventions"):
+        other.resume()
