@@ -17,20 +17,13 @@ from typing import Any
 
 import torch
 
+from autoserl.atomic import fsync_dir
 from autoserl.learner.buffers import DemoBuffer, ReplayBuffer
 
 STATE_FILE = "state.pt"
 DEMO_BUFFER_FILE = "demo_buffer.npz"
 REPLAY_BUFFER_FILE = "replay_buffer.npz"
 CHECKPOINT_FORMAT = 1
-
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def save_checkpoint(run_dir: str | os.PathLike, state: dict[str, Any], demo_buffer: DemoBuffer,
@@ -47,13 +40,13 @@ def save_checkpoint(run_dir: str | os.PathLike, state: dict[str, Any], demo_buff
             os.fsync(fh.fileno())
         demo_buffer.save(tmp / DEMO_BUFFER_FILE)
         replay_buffer.save(tmp / REPLAY_BUFFER_FILE)
-        _fsync_dir(tmp)
+        fsync_dir(tmp)
         if final.exists():
             if old.exists():
                 shutil.rmtree(old)
             os.replace(final, old)
         os.replace(tmp, final)
-        _fsync_dir(run_dir)
+        fsync_dir(run_dir)
         if old.exists():
             shutil.rmtree(old)
     except BaseException:

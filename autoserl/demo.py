@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +20,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from autoserl.atomic import atomic_savez
 from autoserl.pose import ActionScale
 
 FORMAT_NAME = "autoserl-demonstration"
@@ -193,9 +193,6 @@ class Demonstration:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the demo to ``path`` (``.npz``) atomically: a crash never leaves half a file."""
-        path = Path(path)
-        if path.suffix != ".npz":
-            path = path.with_name(path.name + ".npz")
         header = {
             "format": FORMAT_NAME,
             "version": FORMAT_VERSION,
@@ -214,18 +211,7 @@ class Demonstration:
         if self.observations is not None:
             for key, value in _nested_items(self.observations).items():
                 arrays[_OBS_PREFIX + key] = value
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return atomic_savez(path, arrays)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Demonstration":

@@ -4,8 +4,8 @@ A provider is a module registered under the ``autoserl.tasks`` entry-point group
 ``pyproject.toml``) exposing ``TASKS`` (names), ``make_env(task, obs_mode="state", seed=None,
 **options)`` and ``load_demo(task)``; optionally ``record_demos(task, n, seed)`` for methods that
 start from several demonstrations, and ``make_planner(task, env)`` for the intervention moves.
-The simulated benchmark and the kinematic cell register themselves this way, so the library never imports them (DESIGN.md: nothing in ``autoserl/``
-imports ``benchmark/`` or ``real/``).
+The simulated benchmark and the kinematic cell register themselves this way, so the library
+never imports them (DESIGN.md: nothing in ``autoserl/`` imports ``benchmark/`` or ``real/``).
 """
 
 from __future__ import annotations

@@ -16,10 +16,10 @@ intervention state. Each episode resets with a seed derived from ``(seed, episod
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import csv
 import logging
-import copy
-import contextlib
 import signal
 import sys
 import threading
@@ -208,6 +208,9 @@ class Trainer:
                                                           device=device, seed=seed + 1)
         self.replay_buffer = ReplayBuffer(cap, spec, self.agent.action_dim, device=device,
                                           seed=seed + 2)
+        # Standardize the state by the demo's statistics: absolute poses vary by millimetres
+        # around a large offset, and unscaled they leave the critic blind to the state.
+        self.agent.fit_state_normalizer(self.demo_buffer)
         self.step = 0
         self.episode = 0
         self.terminated_at_step: int | None = None
@@ -247,8 +250,9 @@ class Trainer:
             return False
         state, demo_buffer, replay_buffer = load_checkpoint(path, device=self.agent.device)
         if (state["intervention"] is None) != (self.controller is None):
-            raise ValueError(f"{path} was written by a run {'without' if self.controller else 'with'}"
-                             f" interventions; resume it with the same method")
+            other = "without" if self.controller else "with"
+            raise ValueError(f"{path} was written by a run {other} interventions; resume it "
+                             f"with the same method")
         self.agent.load_state_dict(state["agent"])
         self.demo_buffer, self.replay_buffer = demo_buffer, replay_buffer
         self.step, self.episode = int(state["step"]), int(state["episode"])
@@ -277,22 +281,15 @@ class Trainer:
         """Train until ``total_steps`` env steps; Ctrl-C stops the robot, saves and returns."""
         cfg = self.config
         self._t0 = time.monotonic()
-        episodes_csv = CsvLog(self.run_dir / "episodes.csv", EPISODE_FIELDS)
-        evals_csv = CsvLog(self.run_dir / "evaluations.csv", EVAL_FIELDS)
-        learner_csv = CsvLog(self.run_dir / "learner.csv", LEARNER_FIELDS)
-        tb = _tensorboard(self.run_dir)
+        logs = _RunLogs(self.run_dir, cfg, self.step)
         sampler = MixedSampler(self.demo_buffer, self.replay_buffer, self.sac_config.batch_size,
                                self.sac_config.demo_fraction)
-        bar = _progress(cfg, self.step)
-        recent_success: deque[bool] = deque(maxlen=20)
-        recent_iv: deque[int] = deque(maxlen=20)
         interrupted = False
         previous = signal.getsignal(signal.SIGTERM)
         signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
-        rate = _Rate()
         if cfg.learner_threads:
             torch.set_num_threads(cfg.learner_threads)
-        learner = _LearnerThread(self, sampler, rate) if cfg.async_learner else None
+        learner = _LearnerThread(self, sampler, logs.rate) if cfg.async_learner else None
         act = learner.act if learner is not None else self.agent.act
         metrics: dict = {}
         try:
@@ -303,63 +300,24 @@ class Trainer:
             while self.step < cfg.total_steps:
                 action = act(obs)
                 next_obs, reward, terminated, truncated, info = self.env.step(action)
-                executed = info.get("intervene_action", action)
-                with self._buffer_lock:
-                    self.replay_buffer.add(obs, executed, reward, next_obs, terminated,
-                                           truncated)
-                    if info.get("intervention", "none") != "none":
-                        self.demo_buffer.add(obs, executed, reward, next_obs, terminated,
-                                             truncated)
-                self.step += 1
+                self._store(obs, info.get("intervene_action", action), reward, next_obs,
+                            terminated, truncated, intervened=info.get("intervention", "none")
+                            != "none")
                 ep_return += float(reward)
                 ep_len += 1
-                rate.env_steps += 1
                 if learner is not None:
                     learner.after_env_step()
                     metrics = learner.metrics
                 elif self.step > cfg.learning_starts:
                     for _ in range(cfg.updates_per_step):
                         metrics = self.agent.train_step(sampler.sample)
-                        rate.updates += 1
-                if self.step > cfg.learning_starts and self.step % cfg.log_every == 0 and metrics:
-                    row = {"step": self.step, "updates": self.agent.num_updates,
-                           **metrics_to_floats(metrics), **rate.read()}
-                    learner_csv.write(row)
-                    _tb_write(tb, "learner", row, self.step)
-                if bar is not None:
-                    bar.update(1)
+                        logs.rate.updates += 1
+                logs.after_step(self.step, self.agent.num_updates, metrics,
+                                self.step > cfg.learning_starts)
                 if not (terminated or truncated):
                     obs = next_obs
                     continue
-                # --- episode end ---
-                success = bool(info.get("success"))
-                stats = info.get("episode_interventions", {})
-                if info.get("termination_fired"):
-                    self.terminated_at_step = self.step
-                self.episode += 1
-                row = {"step": self.step, "episode": self.episode, "return": ep_return,
-                       "length": ep_len, "success": int(success),
-                       "window_steps": stats.get("window", 0),
-                       "recovery_steps": stats.get("recovery", 0),
-                       "intervention_steps": stats.get("total", 0),
-                       "recoveries": stats.get("recoveries", 0),
-                       "interventions_active": int(bool(info.get("interventions_active"))),
-                       "wall_time": round(self._elapsed(), 2)}
-                episodes_csv.write(row)
-                _tb_write(tb, "episode", row, self.step)
-                recent_success.append(success)
-                recent_iv.append(row["intervention_steps"])
-                if bar is not None:
-                    bar.set_postfix(success=f"{np.mean(recent_success):.2f}",
-                                    iv_per_ep=f"{np.mean(recent_iv):.0f}", ep=self.episode)
-                if self._next_eval is not None and self.step >= self._next_eval:
-                    with _paused(learner):
-                        self._evaluate(evals_csv, tb)
-                if self.step >= self._next_checkpoint:
-                    while self._next_checkpoint <= self.step:
-                        self._next_checkpoint += cfg.checkpoint_every
-                    with _paused(learner):
-                        self.save()
+                self._end_episode(info, ep_return, ep_len, logs, learner)
                 obs, _ = self.env.reset(seed=episode_seed(cfg.seed, self.episode))
                 ep_return, ep_len = 0.0, 0
         except KeyboardInterrupt:
@@ -370,23 +328,50 @@ class Trainer:
             if learner is not None:
                 learner.stop()
             signal.signal(signal.SIGTERM, previous)
-            if bar is not None:
-                bar.close()
-        if not interrupted and self._next_eval is not None and self.evaluations and \
-                self.evaluations[-1]["step"] != self.step:
-            self._evaluate(evals_csv, tb)
+            logs.close_bar()
+        if not interrupted and self._next_eval is not None and (
+                not self.evaluations or self.evaluations[-1]["step"] != self.step):
+            self._evaluate(logs)
         self.save()
-        for f in (episodes_csv, evals_csv, learner_csv):
-            f.close()
-        if tb is not None:
-            tb.close()
+        logs.close()
         return TrainResult(self.step, self.episode, list(self.evaluations),
                            self.terminated_at_step, interrupted, self._elapsed())
+
+    def _store(self, obs, executed, reward, next_obs, terminated, truncated,
+               intervened: bool) -> None:
+        """Policy steps go to the replay buffer; intervention steps to both (DESIGN.md)."""
+        with self._buffer_lock:
+            self.replay_buffer.add(obs, executed, reward, next_obs, terminated, truncated)
+            if intervened:
+                self.demo_buffer.add(obs, executed, reward, next_obs, terminated, truncated)
+        self.step += 1
+
+    def _end_episode(self, info: dict, ep_return: float, ep_len: int, logs: "_RunLogs",
+                     learner: "_LearnerThread | None") -> None:
+        stats = info.get("episode_interventions", {})
+        if info.get("termination_fired"):
+            self.terminated_at_step = self.step
+        self.episode += 1
+        logs.episode({
+            "step": self.step, "episode": self.episode, "return": ep_return, "length": ep_len,
+            "success": int(bool(info.get("success"))),
+            "window_steps": stats.get("window", 0), "recovery_steps": stats.get("recovery", 0),
+            "intervention_steps": stats.get("total", 0), "recoveries": stats.get("recoveries", 0),
+            "interventions_active": int(bool(info.get("interventions_active"))),
+            "wall_time": round(self._elapsed(), 2)})
+        if self._next_eval is not None and self.step >= self._next_eval:
+            with _paused(learner):
+                self._evaluate(logs)
+        if self.step >= self._next_checkpoint:
+            while self._next_checkpoint <= self.step:
+                self._next_checkpoint += self.config.checkpoint_every
+            with _paused(learner):
+                self.save()
 
     def _elapsed(self) -> float:
         return self._wall_offset + time.monotonic() - self._t0
 
-    def _evaluate(self, evals_csv: CsvLog, tb) -> None:
+    def _evaluate(self, logs: "_RunLogs") -> None:
         while self._next_eval is not None and self._next_eval <= self.step:
             self._next_eval += self.config.eval_every
         result = self.run_evaluation()
@@ -395,9 +380,59 @@ class Trainer:
                "mean_length": float(np.mean(result.lengths)),
                "wall_time": round(self._elapsed(), 2)}
         self.evaluations.append(row)
-        evals_csv.write(row)
-        _tb_write(tb, "eval", row, self.step)
+        logs.evaluation(row)
         log.info("step %d: evaluation %s", self.step, result)
+
+
+class _RunLogs:
+    """The run's CSV files, TensorBoard writer and progress bar."""
+
+    def __init__(self, run_dir: Path, cfg: TrainConfig, initial_step: int):
+        self.cfg = cfg
+        self.episodes = CsvLog(run_dir / "episodes.csv", EPISODE_FIELDS)
+        self.evaluations = CsvLog(run_dir / "evaluations.csv", EVAL_FIELDS)
+        self.learner = CsvLog(run_dir / "learner.csv", LEARNER_FIELDS)
+        self.tb = _tensorboard(run_dir)
+        self.bar = _progress(cfg, initial_step)
+        self.rate = _Rate()
+        self.recent_success: deque[bool] = deque(maxlen=20)
+        self.recent_interventions: deque[int] = deque(maxlen=20)
+
+    def after_step(self, step: int, updates: int, metrics: dict, learning: bool) -> None:
+        self.rate.env_steps += 1
+        if learning and metrics and step % self.cfg.log_every == 0:
+            row = {"step": step, "updates": updates, **metrics_to_floats(metrics),
+                   **self.rate.read()}
+            self.learner.write(row)
+            _tb_write(self.tb, "learner", row, step)
+        if self.bar is not None:
+            self.bar.update(1)
+
+    def episode(self, row: dict) -> None:
+        self.episodes.write(row)
+        _tb_write(self.tb, "episode", row, row["step"])
+        self.recent_success.append(bool(row["success"]))
+        self.recent_interventions.append(row["intervention_steps"])
+        if self.bar is not None:
+            self.bar.set_postfix(success=f"{np.mean(self.recent_success):.2f}",
+                                 iv_per_ep=f"{np.mean(self.recent_interventions):.0f}",
+                                 ep=row["episode"])
+
+    def evaluation(self, row: dict) -> None:
+        self.evaluations.write(row)
+        _tb_write(self.tb, "eval", row, row["step"])
+
+    def close_bar(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+    def close(self) -> None:
+        self.close_bar()
+        for f in (self.episodes, self.evaluations, self.learner):
+            f.close()
+        if self.tb is not None:
+            self.tb.close()
 
 
 class _LearnerThread:
@@ -469,8 +504,7 @@ class _LearnerThread:
                     with self.trainer._buffer_lock:
                         batches = [self.sampler.sample()
                                    for _ in range(self.trainer.agent.config.critic_actor_ratio)]
-                    it = iter(batches)
-                    self.metrics = self.trainer.agent.train_step(lambda: next(it))
+                    self.metrics = self.trainer.agent.train_step(iter(batches).__next__)
                     self._learner_steps += 1
                     self.rate.updates += 1
         except BaseException as exc:  # surfaced in the env loop by after_env_step

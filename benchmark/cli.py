@@ -7,9 +7,10 @@ returning an exit code).
 
 from __future__ import annotations
 
-import argparse
-import importlib
 import sys
+
+from autoserl.cli_base import build_parser as _build
+from autoserl.cli_base import run
 
 # Modules under benchmark/commands/, one subcommand (or group) each.
 COMMAND_MODULES = [
@@ -21,31 +22,14 @@ COMMAND_MODULES = [
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="autoserl-bench",
-        description="AutoSERL's simulated benchmark: tasks, demos, interventions and experiments.",
-    )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        importlib.import_module(f"benchmark.commands.{name}").register(sub)
-    return parser
+def build_parser():
+    return _build("autoserl-bench",
+                  "AutoSERL's simulated benchmark: tasks, demos, interventions and experiments.",
+                  "benchmark.commands", COMMAND_MODULES)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
-    try:
-        return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
-    except ValueError as exc:  # bad input: a clear message, no traceback
-        print(f"autoserl-bench: error: {exc}", file=sys.stderr)
-        return 2
+    return run(build_parser(), argv)
 
 
 if __name__ == "__main__":

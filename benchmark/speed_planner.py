@@ -185,6 +185,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cpu", type=int, default=None,
                         help="pin to this core (default: the first one allowed)")
     parser.add_argument("--no-pin", action="store_true", help="do not pin to one core")
+    parser.add_argument("--task", nargs="*", default=[], metavar="TASK",
+                        help="also time recovery plans on simulated tasks: one real jam in the "
+                             "simulator, then --plans jammed poses 1-4 mm beside rp0's axis")
     args = parser.parse_args(argv)
     if hasattr(os, "sched_setaffinity") and not args.no_pin:
         allowed = sorted(os.sched_getaffinity(0))
@@ -212,6 +215,20 @@ def main(argv: list[str] | None = None) -> int:
         runs += [("CoACD socket", asset, queries), ("CoACD socket, RRT", asset_forced, queries)]
     else:
         print("assets/socket and assets/plug not built: skipping the CoACD socket runs")
+    closers = []
+    for task in args.task:
+        import benchmark
+        from benchmark.recovery_planning import jam, jam_poses, make_planner
+
+        demo = benchmark.load_demo(task)
+        env = benchmark.make_env(task, seed=demo.metadata.get("seed"), deterministic_resets=True)
+        goal = demo.tcp_poses[demo.rp0]
+        starts = jam_poses(jam(env, demo), goal, args.plans, args.seed)
+        task_planner = make_planner(task, env, seed=None)
+        task_forced = make_planner(task, env, seed=None, direct=False)
+        closers += [env, task_planner, task_forced]
+        queries = [(s, goal) for s in starts]
+        runs += [(task, task_planner, queries), (f"{task}, RRT", task_forced, queries)]
     print(f"{'run':<22} {'plans':>5} {'median ms':>10} {'p95 ms':>8} {'max ms':>8} "
           f"{'start in contact':>16}  methods")
     ok = True
@@ -224,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"    failure: {reason} (x{stats['failures'].count(reason)})")
         ok = ok and not stats["failures"]
     planner.close()
+    for thing in closers:
+        thing.close()
     return 0 if ok else 1
 
 

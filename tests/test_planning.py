@@ -14,6 +14,7 @@ import sys
 import textwrap
 
 import numpy as np
+import pybullet  # noqa: E402
 import pytest
 
 from autoserl.demo import Demonstration
@@ -38,8 +39,6 @@ from benchmark.speed_planner import (
     socket_scene,
     tcp_above_face,
 )
-
-import pybullet  # noqa: E402
 
 SCALE = (0.01, 0.06)
 

@@ -1,6 +1,5 @@
 """Recovery planning on the simulated insertion tasks (issue: planner, acceptance per task)."""
 
-import numpy as np
 import pytest
 
 import benchmark

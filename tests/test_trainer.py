@@ -30,7 +30,10 @@ def read_csv(path):
         return list(csv.DictReader(fh))
 
 
-def small_trainer(run_dir, steps, interventions=InterventionConfig(), **train):
+AUTOSERL = InterventionConfig()
+
+
+def small_trainer(run_dir, steps, interventions=AUTOSERL, **train):
     env = KinematicInsertionEnv(start_offset=JAM)
     cfg = TrainConfig(total_steps=steps, eval_every=0, progress=False, **train)
     return Trainer(env, record_demo(), run_dir, interventions=interventions,

@@ -22,11 +22,12 @@ from autoserl.learner.networks import (
     flatten_state,
     random_shift,
 )
-from autoserl.learner.sac import SACAgent, metrics_to_floats
+from autoserl.learner.sac import Policy, SACAgent, metrics_to_floats, obs_to_tensors
 from autoserl.learner.spec import ObsSpec, flatten_obs, unflatten_obs
 
 __all__ = [
     "Batch", "DemoBuffer", "EnsembleCritic", "MixedSampler", "ObsSpec", "ObservationEncoder",
-    "ReplayBuffer", "SACAgent", "SACConfig", "TanhGaussianActor", "flatten_obs", "flatten_state",
-    "metrics_to_floats", "random_shift", "to_batch", "unflatten_obs",
+    "Policy", "ReplayBuffer", "SACAgent", "SACConfig", "TanhGaussianActor", "flatten_obs",
+    "flatten_state", "metrics_to_floats", "obs_to_tensors", "random_shift", "to_batch",
+    "unflatten_obs",
 ]

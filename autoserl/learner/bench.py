@@ -34,7 +34,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from autoserl.learner.buffers import Batch, DemoBuffer, MixedSampler, ReplayBuffer
+from autoserl.learner.buffers import Batch, MixedSampler, ReplayBuffer
 from autoserl.learner.config import SACConfig
 from autoserl.learner.networks import flatten_state
 from autoserl.learner.sac import SACAgent, metrics_to_floats
@@ -64,8 +64,9 @@ def random_buffers(n: int = 2000, seed: int = 0, device: str | torch.device = "c
 
 
 def _time(fn: Callable[[], object], n: int, repeats: int, warmup: int) -> list[float]:
-    """Calls per second of ``fn`` over ``repeats`` runs of ``n`` calls (after ``warmup``)."""
-    for _ in range(warmup):
+    """Calls per second of ``fn`` over ``repeats`` runs of ``n`` calls (after ``warmup``, which
+    also absorbs any compilation)."""
+    for _ in range(max(warmup, 1)):
         fn()
     rates = []
     for _ in range(repeats):
@@ -168,32 +169,49 @@ class NaiveSAC:
 # --- the benchmark ---------------------------------------------------------------------------
 
 
+def measure(name: str, demo: ReplayBuffer, replay: ReplayBuffer, batch_size: int = 256,
+            updates: int = 200, repeats: int = 5, warmup: int = 30, device: str = "auto"
+            ) -> dict[str, list[float]]:
+    """Rates of one named config (``hil``, ``serl`` or ``baseline``, optionally ``+compile`` and
+    ``@medium``/``@high``) on batches drawn half from ``demo`` and half from ``replay``."""
+    base, precision, compiled = _parse(name)
+    make = SACConfig.serl if base == "serl" else SACConfig
+    cfg = make(batch_size=batch_size, device=device, matmul_precision=precision,
+               compile=compiled)
+    torch.set_float32_matmul_precision(precision)
+    sampler = MixedSampler(demo, replay, batch_size, cfg.demo_fraction,
+                           device=cfg.resolved_device())
+    batch = sampler()
+    if base == "baseline":
+        naive = NaiveSAC(demo.obs_spec, cfg)
+        return {"full": _time(lambda: naive.update(batch), updates, repeats, warmup)}
+    agent = SACAgent(demo.obs_spec, ACTION_DIM, cfg, seed=0)
+    res = {
+        "full": _time(lambda: agent.update(batch), updates, repeats, warmup),
+        "critic": _time(lambda: agent.update(batch, update_actor=False), updates, repeats,
+                        warmup),
+        "step": _time(lambda: agent.train_step(sampler), max(1, updates // 2), repeats,
+                      warmup // 2),
+    }
+    res["grad"] = [r * cfg.critic_actor_ratio for r in res["step"]]
+    return res
+
+
 def run(configs: list[str], batch_size: int = 256, updates: int = 200, repeats: int = 5,
         warmup: int = 30, device: str = "auto") -> dict[str, dict[str, list[float]]]:
-    """Measure each named config (``hil`` = ensemble 2, ``serl`` = 10/2, ``baseline``)."""
+    """Measure each named config (see :func:`measure`) on the same random buffers."""
     demo, replay = random_buffers()
-    results: dict[str, dict[str, list[float]]] = {}
-    for name in configs:
-        cfg = SACConfig.serl(batch_size=batch_size, device=device) if name == "serl" else \
-            SACConfig(batch_size=batch_size, device=device)
-        sampler = MixedSampler(demo, replay, batch_size, cfg.demo_fraction,
-                               device=cfg.resolved_device())
-        batch = sampler()
-        if name == "baseline":
-            naive = NaiveSAC(demo.obs_spec, cfg)
-            results[name] = {"full": _time(lambda: naive.update(batch), updates, repeats, warmup)}
-            continue
-        agent = SACAgent(demo.obs_spec, ACTION_DIM, cfg, seed=0)
-        res = {
-            "full": _time(lambda: agent.update(batch), updates, repeats, warmup),
-            "critic": _time(lambda: agent.update(batch, update_actor=False), updates, repeats,
-                            warmup),
-            "step": _time(lambda: agent.train_step(sampler), max(1, updates // 2), repeats,
-                          warmup // 2),
-        }
-        res["grad"] = [r * cfg.critic_actor_ratio for r in res["step"]]
-        results[name] = res
-    return results
+    return {name: measure(name, demo, replay, batch_size, updates, repeats, warmup, device)
+            for name in configs}
+
+
+def _parse(name: str) -> tuple[str, str, bool]:
+    """``"hil+compile@medium"`` → ``("hil", "medium", True)``."""
+    head, _, precision = name.partition("@")
+    base, _, flag = head.partition("+")
+    if flag not in ("", "compile"):
+        raise ValueError(f"unknown option {flag!r} in {name!r} (only +compile)")
+    return base, precision or "highest", flag == "compile"
 
 
 def _fmt(rates: list[float]) -> str:
@@ -204,7 +222,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--configs", default="hil,serl,baseline",
                         help="comma-separated: hil (ensemble 2), serl (10 critics, subsample 2), "
-                             "baseline (straightforward two-critic SAC)")
+                             "baseline (straightforward two-critic SAC); append +compile for "
+                             "torch.compile and @medium or @high for that float32 matmul "
+                             "precision (default @highest), e.g. hil+compile@medium")
     parser.add_argument("--batch-size", type=int, default=256)
     parser.add_argument("--updates", type=int, default=200, help="updates per timed repeat")
     parser.add_argument("--repeats", type=int, default=5)
@@ -226,8 +246,11 @@ def main(argv: list[str] | None = None) -> None:
     labels = {"full": "full updates/s", "critic": "critic-only updates/s",
               "step": "learner steps/s (with sampling)", "grad": "  = critic grad steps/s"}
     for name, res in results.items():
+        base, precision, compiled = _parse(name)
         title = {"hil": "ensemble 2 (HIL-SERL, ratio 2)", "serl": "ensemble 10, subsample 2 "
-                 "(SERL, ratio 4)", "baseline": "baseline: plain two-critic SAC"}.get(name, name)
+                 "(SERL, ratio 4)", "baseline": "baseline: plain two-critic SAC"}.get(base, base)
+        title += f", float32 matmul precision {precision}" + (", torch.compile" if compiled
+                                                                else "")
         print(f"\n{title}")
         for key, rates in res.items():
             print(f"  {labels[key]:<34} {_fmt(rates)}")

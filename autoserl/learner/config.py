@@ -98,6 +98,19 @@ class SACConfig:
     cnn_channels: int = 32
     """Channels of each layer of the small image CNN."""
 
+    matmul_precision: str = "highest"
+    """``torch.set_float32_matmul_precision`` applied when the agent is built (process-wide):
+    ``"highest"`` keeps float32 matmuls exact; ``"high"`` allows TF32 on CUDA; ``"medium"``
+    also allows bfloat16 internally — on CPUs with AMX (these Xeons) that makes the learner's
+    matmuls ~3–5× faster at ~0.2 % relative error per product. Weights, activations and Adam
+    stay float32."""
+
+    compile: bool = False
+    """Run each update's forward and backward through ``torch.compile`` (inductor fuses the
+    LayerNorm/tanh chains; matmuls stay library calls). Costs ~10–60 s of compilation on first
+    use (cached on disk afterwards) and needs a C++ compiler on CPU; measured +20–30 % updates/s
+    on these 2-CPU machines."""
+
     device: str = "auto"
     """``"auto"`` takes CUDA when present, else CPU; or any ``torch.device`` string."""
 
@@ -111,6 +124,18 @@ class SACConfig:
     def __post_init__(self) -> None:
         self.hidden_dims = tuple(int(h) for h in self.hidden_dims)
         self.image_keys = tuple(self.image_keys)
+        self._check_sizes()
+        self._check_rates()
+        choices = {"actor_q_aggregate": ("mean", "min"),
+                   "matmul_precision": ("highest", "high", "medium")}
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"SACConfig.{name} must be one of {allowed}, got "
+                                 f"{getattr(self, name)!r}")
+        if self.device != "auto":
+            torch.device(self.device)  # raises on a malformed device string
+
+    def _check_sizes(self) -> None:
         positive = {
             "encoder_width": self.encoder_width, "batch_size": self.batch_size,
             "critic_ensemble_size": self.critic_ensemble_size,
@@ -120,32 +145,30 @@ class SACConfig:
             if int(value) != value or value < 1:
                 raise ValueError(f"SACConfig.{name} must be a positive integer, got {value!r}")
         if not self.hidden_dims or min(self.hidden_dims) < 1:
-            raise ValueError(f"SACConfig.hidden_dims must be positive widths, got {self.hidden_dims}")
-        if not 0.0 <= self.discount < 1.0:
-            raise ValueError(f"SACConfig.discount must lie in [0, 1), got {self.discount}")
-        if not 0.0 < self.tau <= 1.0:
-            raise ValueError(f"SACConfig.tau must lie in (0, 1], got {self.tau}")
-        if not 0.0 <= self.demo_fraction <= 1.0:
-            raise ValueError(f"SACConfig.demo_fraction must lie in [0, 1], got {self.demo_fraction}")
-        for name in ("actor_lr", "critic_lr", "temperature_lr", "init_temperature"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"SACConfig.{name} must be positive, got {getattr(self, name)}")
+            raise ValueError(
+                f"SACConfig.hidden_dims must be positive widths, got {self.hidden_dims}")
         if self.critic_subsample_size is not None and not (
                 1 <= self.critic_subsample_size <= self.critic_ensemble_size):
             raise ValueError(
                 f"SACConfig.critic_subsample_size must be None or in [1, critic_ensemble_size="
                 f"{self.critic_ensemble_size}], got {self.critic_subsample_size}")
-        if self.actor_q_aggregate not in ("mean", "min"):
-            raise ValueError(f"SACConfig.actor_q_aggregate must be 'mean' or 'min', got "
-                             f"{self.actor_q_aggregate!r}")
-        if self.log_std_min >= self.log_std_max:
-            raise ValueError("SACConfig.log_std_min must be below log_std_max")
-        if not self.state_norm_min_std > 0.0 or not self.state_norm_clip > 0.0:
-            raise ValueError("SACConfig.state_norm_min_std and state_norm_clip must be positive")
         if self.image_pad < 0:
             raise ValueError(f"SACConfig.image_pad must be >= 0, got {self.image_pad}")
-        if self.device != "auto":
-            torch.device(self.device)  # raises on a malformed device string
+
+    def _check_rates(self) -> None:
+        if not 0.0 <= self.discount < 1.0:
+            raise ValueError(f"SACConfig.discount must lie in [0, 1), got {self.discount}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"SACConfig.tau must lie in (0, 1], got {self.tau}")
+        if not 0.0 <= self.demo_fraction <= 1.0:
+            raise ValueError(
+                f"SACConfig.demo_fraction must lie in [0, 1], got {self.demo_fraction}")
+        for name in ("actor_lr", "critic_lr", "temperature_lr", "init_temperature",
+                     "state_norm_min_std", "state_norm_clip"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"SACConfig.{name} must be positive, got {getattr(self, name)}")
+        if self.log_std_min >= self.log_std_max:
+            raise ValueError("SACConfig.log_std_min must be below log_std_max")
 
     @classmethod
     def serl(cls, **overrides: Any) -> "SACConfig":

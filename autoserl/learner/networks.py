@@ -199,13 +199,17 @@ class TanhGaussianActor(nn.Module):
         self.log_std_max = config.log_std_max
 
     def forward(self, obs: TensorObs, deterministic: bool = False,
-                generator: torch.Generator | None = None) -> tuple[Tensor, Tensor]:
-        """Returns ``(action (B, A), log_prob (B,))``; deterministic actions are ``tanh(μ)``
-        (their log-prob is that of the mean, for reference only)."""
+                generator: torch.Generator | None = None, noise: Tensor | None = None
+                ) -> tuple[Tensor, Tensor]:
+        """Returns ``(action (B, A), log_prob (B,))``. The Gaussian noise ``ε`` is ``noise`` if
+        given, else drawn from ``generator``; deterministic actions are ``tanh(μ)`` (their
+        log-prob is that of the mean, for reference only)."""
         mean, log_std = self.head(self.trunk(self.encoder(obs))).chunk(2, dim=-1)
         log_std = log_std.clamp(self.log_std_min, self.log_std_max)
         if deterministic:
             eps = torch.zeros_like(mean)
+        elif noise is not None:
+            eps = noise
         else:
             eps = torch.randn(mean.shape, device=mean.device, dtype=mean.dtype,
                               generator=generator)

@@ -2,14 +2,17 @@
 
 One **full update** computes, on one batch and the same parameters (as SERL does):
 
-* critic loss: ``mean_e (Q_e(s, a) − y)²`` with ``y = r + γ·(1 − terminated)·min_{e∈K} Q̄_e(s', a')``,
-  ``a' ~ π(s')``, ``Q̄`` the target ensemble and ``K`` all critics or a random subsample;
-* actor loss: ``mean(α·log π(ã|s) − mean_e Q_e(s, ã))``, ``ã ~ π(s)`` (critic weights detached);
-* temperature loss: ``α·(−mean log π(ã|s) − H_target)``;
+* critic loss ``mean_e (Q_e(s, a) − y)²``, target
+  ``y = r + γ·(1 − terminated)·min_{e∈K} Q̄_e(s', a')``, ``a' ~ π(s')``, ``Q̄`` the target
+  ensemble and ``K`` all critics or a random subsample (SERL's 2 of 10);
+* actor loss ``mean(α·log π(ã|s) − mean_e Q_e(s, ã))``, ``ã ~ π(s)`` (critic weights held);
+* temperature loss ``α·(−mean log π(ã|s) − H_target)``;
 
 then one backward pass, one (fused) Adam step over all three parameter groups, and a fused soft
-update of the target critic. A **critic-only update** skips the actor and temperature.
-:meth:`SACAgent.train_step` does ``critic_actor_ratio − 1`` critic-only updates and one full one.
+update of the target critic (``torch._foreach_lerp_``). A **critic-only update** skips the
+actor and temperature. :meth:`SACAgent.train_step` does ``critic_actor_ratio − 1`` critic-only
+updates and one full one. With ``config.compile`` the loss computation (forward and backward)
+runs through ``torch.compile``; all randomness is drawn outside it from the agent's generator.
 
 Updates return their metrics as 0-d tensors, never calling ``.item()``: convert them only when
 logging (:func:`metrics_to_floats`, one host sync for all of them).
@@ -18,6 +21,7 @@ logging (:func:`metrics_to_floats`, one host sync for all of them).
 from __future__ import annotations
 
 import copy
+import threading
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -38,6 +42,23 @@ def metrics_to_floats(metrics: Mapping[str, Tensor]) -> dict[str, float]:
         return {}
     values = torch.stack([v.detach().float().reshape(()) for v in metrics.values()]).tolist()
     return dict(zip(metrics.keys(), values))
+
+
+def obs_to_tensors(obs: Mapping[str, Any], spec: ObsSpec, device: torch.device | str = "cpu",
+                   batched: bool = False) -> dict[str, Any]:
+    """A numpy observation (unbatched unless ``batched``) → nested dict of ``device`` tensors in
+    the storage dtypes the networks read (float32, uint8 images), fields as in ``spec``."""
+    flat = flatten_obs(obs)
+    out = {}
+    for path, shape, dtype in spec.fields:
+        try:
+            value = flat[path]
+        except KeyError:
+            raise KeyError(f"observation lacks {path!r}; the networks were built for "
+                           f"{list(spec.paths)}") from None
+        t = torch.as_tensor(np.asarray(value, dtype=dtype), device=device)
+        out[path] = t if batched else t.reshape(1, *shape)
+    return unflatten_obs(out)
 
 
 def _adam(groups: list[dict[str, Any]], device: torch.device) -> torch.optim.Adam:
@@ -67,6 +88,7 @@ class SACAgent:
         self.device = config.resolved_device()
         if config.num_threads is not None:
             torch.set_num_threads(config.num_threads)
+        torch.set_float32_matmul_precision(config.matmul_precision)
         for key in config.image_keys:
             obs_spec.image_shape(key)  # raises with the fields listed if a camera is missing
         init_seed = int(np.random.SeedSequence(seed).generate_state(1)[0])
@@ -90,6 +112,8 @@ class SACAgent:
         self._target_params = list(self.target_critic.parameters())
         self.num_updates = 0
         """Gradient steps taken (critic-only and full)."""
+        self._loss_fn = torch.compile(self._losses, dynamic=False) if config.compile \
+            else self._losses
 
     # --- construction helpers ----------------------------------------------------------------
 
@@ -126,19 +150,8 @@ class SACAgent:
     # --- acting ------------------------------------------------------------------------------
 
     def obs_to_tensors(self, obs: Mapping[str, Any], batched: bool = False) -> dict[str, Any]:
-        """A numpy observation (unbatched unless ``batched``) → nested dict of device tensors
-        in the storage dtypes the networks read (float32, uint8 images)."""
-        flat = flatten_obs(obs)
-        out = {}
-        for path, shape, dtype in self.obs_spec.fields:
-            try:
-                value = flat[path]
-            except KeyError:
-                raise KeyError(f"observation lacks {path!r}; the agent was built for "
-                               f"{list(self.obs_spec.paths)}") from None
-            t = torch.as_tensor(np.asarray(value, dtype=dtype), device=self.device)
-            out[path] = t if batched else t.reshape(1, *shape)
-        return unflatten_obs(out)
+        """See :func:`obs_to_tensors` (on this agent's layout and device)."""
+        return obs_to_tensors(obs, self.obs_spec, self.device, batched)
 
     @torch.no_grad()
     def act(self, obs: Mapping[str, Any], deterministic: bool = False) -> np.ndarray:
@@ -151,6 +164,15 @@ class SACAgent:
     def act_batch(self, obs: Mapping[str, Any], deterministic: bool = False) -> Tensor:
         """Actions ``(B, A)`` for a batch of tensor observations (as in :class:`Batch`)."""
         return self.actor(obs, deterministic, self.generator)[0]
+
+    def make_policy(self, device: str | torch.device = "cpu", seed: int | None = None
+                    ) -> "Policy":
+        """A separate copy of the actor for acting while this agent learns (another thread or
+        process): its own weights, device and random generator. Refresh it with
+        :meth:`Policy.load_from` (SERL's actors get new weights every 50 steps)."""
+        policy = Policy(copy.deepcopy(self.actor).to(device).requires_grad_(False),
+                        self.obs_spec, seed)
+        return policy
 
     # --- learning ----------------------------------------------------------------------------
 
@@ -168,45 +190,72 @@ class SACAgent:
             return None
         return torch.randperm(e, device=self.device, generator=self.generator)[:k]
 
+    @torch.no_grad()
+    def td_target(self, batch: Batch) -> Tensor:
+        """The critic target ``r + γ·(1 − terminated)·min_{e∈K} Q̄_e(s', a')``, ``a' ~ π(s')``,
+        ``(B,)``, as :meth:`update` computes it. Truncated transitions bootstrap like any other;
+        only ``terminated`` stops it."""
+        noise = self._noise(batch.size)
+        return self._target(batch.next_observations, batch.rewards, batch.terminated, noise,
+                            self._target_members())
+
+    def _noise(self, n: int) -> Tensor:
+        return torch.randn((n, self.action_dim), device=self.device, generator=self.generator)
+
+    def _target(self, next_obs: Mapping[str, Any], rewards: Tensor, terminated: Tensor,
+                noise: Tensor, members: Tensor | None) -> Tensor:
+        with torch.no_grad():
+            next_actions, next_log_prob = self.actor(next_obs, noise=noise)
+            next_q = self.target_critic(next_obs, next_actions, members).amin(dim=0)
+            if self.config.backup_entropy:
+                next_q = next_q - self.log_temperature.exp() * next_log_prob
+            return rewards + self.config.discount * (1.0 - terminated) * next_q
+
+    def _losses(self, obs: Mapping[str, Any], actions: Tensor, rewards: Tensor,
+                next_obs: Mapping[str, Any], terminated: Tensor, next_noise: Tensor,
+                noise: Tensor, members: Tensor | None, update_actor: bool
+                ) -> tuple[Tensor, dict[str, Tensor]]:
+        """The summed loss of one update and its metrics: a pure function of its tensor inputs
+        (all randomness passed in), so it can run under ``torch.compile``."""
+        cfg = self.config
+        alpha = self.log_temperature.detach().exp()
+        target = self._target(next_obs, rewards, terminated, next_noise, members)
+        features = self.critic.encode(obs)
+        if update_actor:
+            policy_actions, log_prob = self.actor(obs, noise=noise)
+            q, q_pi = self.critic.q_and_policy_q(features, actions, policy_actions)
+        else:
+            q = self.critic.head(features, actions)
+        critic_loss = (q - target).square().mean()
+        metrics = {"critic_loss": critic_loss.detach(), "q_mean": q.detach().mean(),
+                   "target_q_mean": target.mean()}
+        if not update_actor:
+            return critic_loss, metrics
+        q_pi = q_pi.mean(dim=0) if cfg.actor_q_aggregate == "mean" else q_pi.amin(dim=0)
+        actor_loss = (alpha * log_prob - q_pi).mean()
+        entropy = -log_prob.detach().mean()
+        temperature_loss = self.log_temperature.exp() * (entropy - self.target_entropy)
+        metrics.update(actor_loss=actor_loss.detach(), temperature_loss=temperature_loss.detach(),
+                       temperature=alpha, entropy=entropy)
+        return critic_loss + actor_loss + temperature_loss, metrics
+
     def update(self, batch: Batch, *, update_actor: bool = True) -> dict[str, Tensor]:
         """One gradient step on ``batch``: the critic always, the actor and temperature too when
         ``update_actor``. Returns detached 0-d tensors (``critic_loss``, ``q_mean``,
         ``target_q_mean``, and with the actor ``actor_loss``, ``temperature_loss``,
         ``temperature``, ``entropy``)."""
-        cfg = self.config
         obs, next_obs = self._augment(batch.observations), self._augment(batch.next_observations)
-        alpha = self.log_temperature.detach().exp()
-        with torch.no_grad():
-            next_actions, next_log_prob = self.actor(next_obs, generator=self.generator)
-            members = self._target_members()
-            next_q = self.target_critic(next_obs, next_actions, members).amin(dim=0)
-            if cfg.backup_entropy:
-                next_q = next_q - alpha * next_log_prob
-            target = batch.rewards + cfg.discount * (1.0 - batch.terminated) * next_q
-        features = self.critic.encode(obs)
-        if update_actor:
-            actions, log_prob = self.actor(obs, generator=self.generator)
-            q, q_pi = self.critic.q_and_policy_q(features, batch.actions, actions)
-        else:
-            q = self.critic.head(features, batch.actions)
-        critic_loss = (q - target).square().mean()
-        loss = critic_loss
-        metrics = {"critic_loss": critic_loss.detach(), "q_mean": q.detach().mean(),
-                   "target_q_mean": target.mean()}
-        if update_actor:
-            q_pi = q_pi.mean(dim=0) if cfg.actor_q_aggregate == "mean" else q_pi.amin(dim=0)
-            actor_loss = (alpha * log_prob - q_pi).mean()
-            entropy = -log_prob.detach().mean()
-            temperature_loss = self.log_temperature.exp() * (entropy - self.target_entropy)
-            loss = loss + actor_loss + temperature_loss
-            metrics.update(actor_loss=actor_loss.detach(),
-                           temperature_loss=temperature_loss.detach(), temperature=alpha,
-                           entropy=entropy)
+        n = batch.size
+        next_noise = self._noise(n)
+        noise = self._noise(n) if update_actor else next_noise
+        loss, metrics = self._loss_fn(obs, batch.actions, batch.rewards, next_obs,
+                                      batch.terminated, next_noise, noise,
+                                      self._target_members(), update_actor)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()
         with torch.no_grad():
-            torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)
+            torch._foreach_lerp_(self._target_params, self._critic_params, self.config.tau)
         self.num_updates += 1
         return metrics
 
@@ -269,3 +318,34 @@ class SACAgent:
                     SACConfig.from_dict(values))
         agent.load_state_dict(state)
         return agent
+
+
+class Policy:
+    """A stand-alone copy of the policy for acting (see :meth:`SACAgent.make_policy`).
+
+    :meth:`act` and :meth:`load_from` take one lock, so an env thread may act while the learner
+    thread refreshes the weights between its updates."""
+
+    def __init__(self, actor: TanhGaussianActor, obs_spec: ObsSpec, seed: int | None = None):
+        self.actor = actor
+        self.obs_spec = obs_spec
+        self.device = next(actor.parameters()).device
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(int(np.random.SeedSequence(seed).generate_state(1)[0]))
+        self._lock = threading.Lock()
+
+    @torch.no_grad()
+    def load_from(self, agent: SACAgent) -> None:
+        """Copy the agent's current actor weights (and state normalizer) into this policy."""
+        with self._lock:
+            for mine, theirs in zip(self.actor.state_dict().values(),
+                                    agent.actor.state_dict().values()):
+                mine.copy_(theirs)
+
+    @torch.no_grad()
+    def act(self, obs: Mapping[str, Any], deterministic: bool = False) -> np.ndarray:
+        """As :meth:`SACAgent.act`: ``(A,)`` float32 in ``[-1, 1]``."""
+        tensors = obs_to_tensors(obs, self.obs_spec, self.device)
+        with self._lock:
+            action, _ = self.actor(tensors, deterministic, self.generator)
+        return action[0].cpu().numpy().astype(np.float32)

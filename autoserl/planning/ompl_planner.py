@@ -146,7 +146,9 @@ class OMPLPlanner:
         contact_tolerance: deepest penetration (m) an end may have and still count as "in
             contact" rather than "inside an obstacle".
         box_tolerance: ``(m, rad)`` an end may lie outside the safety box (sensor noise on the
-            pose reading) before it is refused; within it the end is clipped into the box.
+            pose reading; a plug jammed on a face is twisted past the box's ±0.01 rad by the
+            contact, measured up to 0.03 rad on the simulated Franka) before it is refused;
+            within it the end is clipped into the box.
         simplify_time: most seconds spent simplifying an RRT path.
         check_step: motion-check resolution (m in the chart); default: fine enough that a state
             between two checked ones keeps at least 3/4 of the margin.
@@ -173,7 +175,7 @@ class OMPLPlanner:
         goal_contact: bool = True,
         escape_distance: float = 0.02,
         contact_tolerance: float = 0.005,
-        box_tolerance: tuple[float, float] = (0.005, 0.02),
+        box_tolerance: tuple[float, float] = (0.005, 0.1),
         simplify_time: float = 0.1,
         check_step: float | None = None,
         planner_range: float | None = None,

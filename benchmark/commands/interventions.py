@@ -1,8 +1,9 @@
-"""``autoserl-bench interventions``: the three interventions driven on the kinematic stand-in cell.
+"""``autoserl-bench interventions``: the three interventions against scripted worst-case policies.
 
 Scripted policies stand in for a learner at its worst (standing still, pushing into a jam,
 drifting away, acting at random) and the table shows what each intervention setting does about
-them. No physics engine is involved; it is the quickest end-to-end check of the library.
+them, on the kinematic stand-in cell (no physics engine; the default) or on simulated tasks
+(``--task plug_insertion usb_insertion``, with the task's OMPL planner).
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ from typing import Callable
 
 import numpy as np
 
+from autoserl import tasks
 from autoserl.intervention import AutoIntervention, InterventionConfig, InterventionWrapper
-from benchmark.kinematic import KinematicInsertionEnv, record_demo
 
 Policy = Callable[[int, dict, np.random.Generator], np.ndarray]
 
@@ -48,12 +49,12 @@ SETTINGS = {
 }
 
 
-def rollout(demo, scenario: Scenario, config: InterventionConfig | None, seed: int):
-    ctl = AutoIntervention(demo, config or InterventionConfig())
-    env = InterventionWrapper(KinematicInsertionEnv(start_offset=scenario.start_offset), ctl,
-                              enabled=config is not None)
+def rollout(env, demo, scenario: Scenario, config: InterventionConfig | None, seed: int,
+            planner=None):
+    ctl = AutoIntervention(demo, config or InterventionConfig(), planner=planner)
+    env = InterventionWrapper(env, ctl, enabled=config is not None)
     rng = np.random.default_rng(seed)
-    obs, _ = env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed, options={"start_offset": scenario.start_offset})
     trace, kinds = [obs["state"]["tcp_pose"][:3].copy()], []
     for t in range(300):
         obs, _, terminated, truncated, info = env.step(scenario.policy(t, obs, rng))
@@ -67,24 +68,37 @@ def rollout(demo, scenario: Scenario, config: InterventionConfig | None, seed: i
 
 
 def run(args: argparse.Namespace) -> int:
-    demo = record_demo()
-    print(f"kinematic cell, demo of {len(demo)} steps, recover points {demo.recover_points}, "
-          f"th1={InterventionConfig.th1} th2={InterventionConfig.th2} "
-          f"l_stag={InterventionConfig.l_stag}")
-    header = f"{'policy':<24}{'setting':<13}{'success':>8}{'steps':>7}{'window':>8}" \
-             f"{'recovery':>9}{'recoveries':>11}"
-    print(header)
-    print("-" * len(header))
-    results = {}
-    for scenario in scenarios(demo):
-        for setting, config in SETTINGS.items():
-            r = rollout(demo, scenario, config, args.seed)
-            results[(scenario.name, setting)] = r
-            print(f"{scenario.name:<24}{setting:<13}{'yes' if r['success'] else 'no':>8}"
-                  f"{r['steps']:>7}{r['window']:>8}{r['recovery']:>9}{r['recoveries']:>11}")
-    if args.plot:
-        plot(demo, results, args.plot)
-        print(f"plot written to {args.plot}")
+    for i, task in enumerate(args.task):
+        demo = tasks.load_demo(task)
+        env = tasks.make_env(task, seed=args.seed)
+        planner = tasks.make_planner(task, env)
+        try:
+            print(f"{task}: demo of {len(demo)} steps, recover points {demo.recover_points}, "
+                  f"th1={InterventionConfig.th1} th2={InterventionConfig.th2} "
+                  f"l_stag={InterventionConfig.l_stag}, planner "
+                  f"{type(planner).__name__ if planner else 'straight path'}")
+            header = f"{'policy':<24}{'setting':<13}{'success':>8}{'steps':>7}{'window':>8}" \
+                     f"{'recovery':>9}{'recoveries':>11}"
+            print(header)
+            print("-" * len(header))
+            results = {}
+            for scenario in scenarios(demo):
+                for setting, config in SETTINGS.items():
+                    r = rollout(env, demo, scenario, config, args.seed, planner)
+                    results[(scenario.name, setting)] = r
+                    print(f"{scenario.name:<24}{setting:<13}"
+                          f"{'yes' if r['success'] else 'no':>8}{r['steps']:>7}{r['window']:>8}"
+                          f"{r['recovery']:>9}{r['recoveries']:>11}")
+        finally:
+            if planner is not None:
+                planner.close()
+            env.close()
+        if args.plot:
+            out = args.plot if len(args.task) == 1 else args.plot.replace(".png", f"_{task}.png")
+            plot(demo, results, out)
+            print(f"plot written to {out}")
+        if i + 1 < len(args.task):
+            print()
     return 0
 
 
@@ -98,16 +112,17 @@ def plot(demo, results, path) -> None:
     fig, axes = plt.subplots(1, len(names), figsize=(5 * len(names), 4.5))
     colours = {"none": "tab:blue", "window": "tab:orange", "recovery": "tab:red"}
     for ax, name in zip(axes, names):
-        ax.plot(demo.positions[:, 0] * 1000, demo.positions[:, 2] * 1000, "k--", lw=1,
-                label="demo")
+        origin = demo.positions[-1]
+        ax.plot((demo.positions[:, 0] - origin[0]) * 1000, (demo.positions[:, 2] - origin[2])
+                * 1000, "k--", lw=1, label="demo")
         r = results[(name, "autoserl")]
-        tr = r["trace"] * 1000
+        tr = (r["trace"] - origin) * 1000
         for kind, colour in colours.items():
             idx = [i for i, k in enumerate(r["kinds"]) if k == kind]
             ax.scatter(tr[1:][idx, 0], tr[1:][idx, 2], s=8, c=colour, label=kind)
-        ax.axhline(0.0, color="grey", lw=0.8)
+
         ax.set_title(f"{name}: {'success' if r['success'] else 'failure'} in {r['steps']} steps")
-        ax.set_xlabel("x (mm)")
+        ax.set_xlabel("x (mm, from the demo's end)")
         ax.set_ylabel("z (mm)")
         ax.legend(fontsize=8)
     fig.tight_layout()
@@ -117,6 +132,8 @@ def plot(demo, results, path) -> None:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("interventions", help="drive the interventions on the kinematic cell",
                        description=__doc__)
-    p.add_argument("--seed", type=int, default=40, help="seed of the random policy")
+    p.add_argument("--task", nargs="+", default=["kinematic_insertion"],
+                   help="tasks to run on (default: the kinematic cell)")
+    p.add_argument("--seed", type=int, default=40, help="seed of the resets and the random policy")
     p.add_argument("--plot", metavar="PNG", help="save x–z traces coloured by intervention kind")
     p.set_defaults(func=run)
