@@ -59,6 +59,9 @@ def test_intervention_transitions_go_to_both_buffers(tmp_path):
     assert all(a.tobytes() in replay_set for a in demo_actions)
     # and the replay buffer holds policy steps the demo buffer does not
     assert replay.size > added_to_demo
+    # the run's curves render from its CSVs
+    from autoserl.plots import plot_run
+    assert plot_run(tmp_path, tmp_path / "curves.png").stat().st_size > 10_000
 
 
 def test_truncation_is_not_terminal(tmp_path):

@@ -142,6 +142,14 @@ def evaluate_checkpoint(args: argparse.Namespace) -> int:
     return 0
 
 
+def plot_curves(args: argparse.Namespace) -> int:
+    from autoserl.plots import plot_run
+
+    out = plot_run(args.run_dir, args.out or Path(args.run_dir) / "curves.png")
+    print(f"curves written to {out}")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train SERL or AutoSERL on a task",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -170,6 +178,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("run_dir", help="a run directory written by `autoserl train`")
     e.add_argument("--episodes", type=int, default=50)
     e.set_defaults(func=evaluate_checkpoint)
+
+    pl = sub.add_parser("plot", help="plot a run's success and intervention curves (PNG)")
+    pl.add_argument("run_dir", help="a run directory written by `autoserl train`")
+    pl.add_argument("-o", "--out", help="PNG to write (default RUN_DIR/curves.png)")
+    pl.set_defaults(func=plot_curves)
 
     t = sub.add_parser("tasks", help="list the tasks `autoserl train --task` accepts")
     t.set_defaults(func=lambda args: print("\n".join(tasks.task_names())) or 0)

@@ -220,7 +220,7 @@ def _fmt(rates: list[float]) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--configs", default="hil,serl,baseline",
+    parser.add_argument("--configs", default="hil,hil+compile,serl,baseline",
                         help="comma-separated: hil (ensemble 2), serl (10 critics, subsample 2), "
                              "baseline (straightforward two-critic SAC); append +compile for "
                              "torch.compile and @medium or @high for that float32 matmul "

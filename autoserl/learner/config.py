@@ -5,6 +5,12 @@ batch 256) and, where the paper is silent, HIL-SERL's SAC (two critics, temperat
 entropy −|A|/2, soft target rate 0.005, critic-to-actor ratio 2, ``backup_entropy`` off, tanh +
 LayerNorm MLPs, an ``exp`` std clipped to [1e-5, 5]). :meth:`SACConfig.serl` gives SERL's REDQ-style
 variant (10 critics, a random 2 of them for the target, ratio 4).
+
+Two choices differ from SERL, both measured on the point-mass check in ``tests/test_learner.py``:
+weights start at PyTorch's ``U(±1/√fan_in)`` rather than Xavier (with Xavier a two-critic SAC
+overestimated Q past its bound and never recovered on some seeds), and the flat state can be
+standardized with the demo's statistics (:meth:`SACAgent.fit_state_normalizer`; absolute poses
+with a constant quaternion otherwise leave the policy nearly blind to position).
 """
 
 from __future__ import annotations

@@ -1,0 +1,61 @@
+"""Training curves of a run directory (the paper's Fig. 4): evaluation success and intervention
+steps per episode against env steps, with the step where intervention termination fired."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+
+def _rows(path: Path) -> list[dict]:
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def plot_run(run_dir: str | Path, out: str | Path) -> Path:
+    """Write ``out`` (PNG) from ``run_dir``'s ``evaluations.csv`` and ``episodes.csv``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run_dir = Path(run_dir)
+    episodes = _rows(run_dir / "episodes.csv")
+    evals = _rows(run_dir / "evaluations.csv")
+    if not episodes:
+        raise ValueError(f"{run_dir} has no episodes.csv rows yet: is it a training run directory?")
+    config_path = run_dir / "run_config.json"
+    config = json.loads(config_path.read_text()) if config_path.is_file() else {}
+    title = f"{config.get('task', run_dir.name)} — {config.get('method', '')}".strip(" —")
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    if evals:
+        steps = [int(r["step"]) for r in evals]
+        ax1.plot(steps, [int(r["successes"]) for r in evals], "o-", c="tab:blue")
+        n = int(evals[-1]["episodes"])
+        ax1.set_ylim(-0.5, n + 0.5)
+        ax1.set_ylabel(f"evaluation successes (of {n})")
+    ax1.set_title(title)
+    ax1.grid(alpha=0.3)
+    steps = [int(r["step"]) for r in episodes]
+    ax2.plot(steps, [int(r["intervention_steps"]) for r in episodes], ".-", c="tab:orange",
+             label="intervention steps per episode")
+    ax2.scatter([s for s, r in zip(steps, episodes) if r["success"] == "1"],
+                [0] * sum(r["success"] == "1" for r in episodes), marker="|", c="tab:green",
+                label="successful training episode")
+    off = [s for s, r in zip(steps, episodes) if r["interventions_active"] == "0"]
+    if off and config.get("method") == "autoserl":
+        for ax in (ax1, ax2):
+            ax.axvline(off[0], c="grey", ls="--", lw=1)
+        ax2.text(off[0], ax2.get_ylim()[1] * 0.9, " termination", color="grey")
+    ax2.set_xlabel("env steps")
+    ax2.set_ylabel("steps")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    out = Path(out)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
