@@ -17,7 +17,6 @@ intervention state. Each episode resets with a seed derived from ``(seed, episod
 from __future__ import annotations
 
 import contextlib
-import copy
 import csv
 import logging
 import signal
@@ -443,12 +442,10 @@ class _LearnerThread:
     def __init__(self, trainer: Trainer, sampler: MixedSampler, rate: "_Rate"):
         self.trainer, self.sampler, self.rate = trainer, sampler, rate
         agent = trainer.agent
-        self.policy = copy.deepcopy(agent.actor).requires_grad_(False)
-        self.generator = torch.Generator(device=agent.device)
-        self.generator.manual_seed(trainer.config.seed + 3)
+        self.policy = agent.make_policy(agent.device, seed=trainer.config.seed + 3)
+        self.act = self.policy.act
         self.metrics: dict = {}
         self.error: BaseException | None = None
-        self._weights_lock = threading.Lock()
         self._update_lock = threading.Lock()  # held while an update is in flight
         self._wake = threading.Condition()
         self._running = threading.Event()
@@ -463,19 +460,12 @@ class _LearnerThread:
         sys.setswitchinterval(min(self._switch_interval, 0.0005))
         self._thread.start()
 
-    @torch.no_grad()
-    def act(self, obs: Any) -> np.ndarray:
-        tensors = self.trainer.agent.obs_to_tensors(obs)
-        with self._weights_lock:
-            action, _ = self.policy(tensors, False, self.generator)
-        return action[0].cpu().numpy().astype(np.float32)
-
     def after_env_step(self) -> None:
         if self.error is not None:
             raise RuntimeError("the learner thread failed") from self.error
         if self.trainer.step % self.trainer.config.sync_every == 0:
-            with self._weights_lock:
-                self.policy.load_state_dict(self.trainer.agent.actor.state_dict())
+            with self._update_lock:  # never copy weights half-way through an Adam step
+                self.policy.load_from(self.trainer.agent)
         with self._wake:
             self._wake.notify()
         # Keep the update-to-data ratio: an env faster than the learner waits for it (and

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autoserl.demo import Demonstration
+from autoserl.intervention import InterventionConfig
 from autoserl.intervention.moves import Move
 from autoserl.planning import OMPLPlanner
 from autoserl.pose import ActionScale
@@ -53,12 +54,15 @@ def make_planner(task: str, env, seed: int | None = 0, **options) -> OMPLPlanner
                        seed=seed, **options)
 
 
-def drive(env, path: np.ndarray, scale, th1: float, settle: float | None = 0.0005,
+def drive(env, path: np.ndarray, scale, config: InterventionConfig | None = None,
           max_steps: int = 60) -> list[dict]:
-    """Execute a planned path on ``env`` the way the intervention does (closed loop toward the
-    next waypoint, ending within ``th1`` — and ``settle`` for a recovery — or when blocked).
-    Returns the infos of the steps taken; the move's outcome is in the last one's ``"move"``."""
-    move = Move(path, ActionScale.of(scale), th1, 0.001, 0.01, settle_tolerance=settle)
+    """Execute a planned path on ``env`` the way the recovery does (closed loop toward the next
+    waypoint, ending settled within ``config.recovery_settle`` or when blocked). Returns the
+    infos of the steps taken; the move's outcome is in the last one's ``"move"``."""
+    cfg = config or InterventionConfig()
+    move = Move(path, ActionScale.of(scale), cfg.th1, cfg.blocked_translation,
+                cfg.blocked_rotation, settle_tolerance=cfg.recovery_settle,
+                max_settle_steps=cfg.max_settle_steps)
     infos = []
     for _ in range(max_steps):
         action = move.next_action(env.unwrapped.tcp_pose)

@@ -32,7 +32,7 @@ def test_recovery_from_a_jam_plans_a_valid_path_and_the_sim_arrives_at_rp0(task)
         finally:
             world.close()
         assert all(escaped[1:])
-        infos = drive(env, result.poses, demo.action_scale, TH1)
+        infos = drive(env, result.poses, demo.action_scale)
         assert infos[-1]["move"] == "reached"
         assert translation_distance(env.unwrapped.tcp_pose, goal) < TH1
         # the plug lifted off the face on the first step and touched nothing after that

@@ -152,6 +152,19 @@ def test_sigterm_stops_and_checkpoints(tmp_path):
     assert replay.size == state["step"] > 0
 
 
+def test_async_learner_updates_beside_the_env_and_checkpoints(tmp_path):
+    trainer = small_trainer(tmp_path, 300, learning_starts=50, async_learner=True,
+                            sync_every=25, checkpoint_every=100)
+    result = trainer.run()
+    assert result.steps == 300 and trainer.replay_buffer.size == 300
+    # the learner kept pace (the env waits once it lags by more than sync_every steps) ...
+    learner_steps = trainer.agent.num_updates // trainer.sac_config.critic_actor_ratio
+    assert 250 - 25 <= learner_steps <= 250
+    # ... and the checkpoint it paused for is consistent
+    state, _, replay = load_checkpoint(tmp_path)
+    assert state["step"] == 300 and replay.size == 300
+
+
 def test_resume_refuses_a_different_method(tmp_path):
     trainer = small_trainer(tmp_path, 50, learning_starts=10_000)
     trainer.run()
