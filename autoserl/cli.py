@@ -13,6 +13,7 @@ from autoserl.cli_base import run
 
 COMMAND_MODULES = [
     "demo",
+    "robot",
     "train",
 ]
 

@@ -10,8 +10,12 @@ stored with the executed action, go to both buffers; a 300-step truncation is no
 
 Checkpoints (policy, optimizers, buffers, intervention state including termination, counters,
 random generators) are written every ``checkpoint_every`` steps at the next episode end, at the end
-of the run and on Ctrl-C; :meth:`Trainer.resume` continues with the same step count, buffers and
-intervention state. Each episode resets with a seed derived from ``(seed, episode)``.
+of the run, on Ctrl-C and after any fault (once the robot has been stopped); :meth:`Trainer.resume`
+continues with the same step count, buffers and intervention state. Each episode resets with a
+seed derived from ``(seed, episode)``.
+
+The learner runs inline (the default, reproducible), in a background thread
+(``async_learner``), or in another process on Ray (``ray_address``; :mod:`autoserl.distributed`).
 """
 
 from __future__ import annotations
@@ -20,7 +24,6 @@ import contextlib
 import csv
 import logging
 import signal
-import sys
 import threading
 import time
 from collections import deque
@@ -31,6 +34,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 
+from autoserl.actor_learner import Learner, ThreadLearner
 from autoserl.checkpoint import find_checkpoint, load_checkpoint, save_checkpoint
 from autoserl.demo import Demonstration
 from autoserl.evaluation import EvalResult, episode_seed, evaluate
@@ -67,6 +71,14 @@ class TrainConfig:
             steps. Not bit-for-bit reproducible; the default synchronous loop is.
         sync_every: env steps between policy refreshes in ``async_learner`` mode (SERL: 50).
         learner_threads: torch threads of the learner (0 keeps torch's default).
+        ray_address: run the learner in a separate process on Ray — an existing cluster's
+            address, or ``"local"`` to start a local instance (:mod:`autoserl.distributed`);
+            ``None`` keeps everything in this process.
+        learner_gpus: GPUs the Ray learner asks for (0: it runs on a CPU node).
+        learner_timeout: seconds a Ray learner may leave a call unanswered before the actor
+            holds the robot and waits.
+        learner_wait: seconds the actor waits for an unreachable learner before it stops the
+            run (stop the robot, save, raise :class:`~autoserl.distributed.LearnerUnreachable`).
     """
 
     total_steps: int = 5_000
@@ -82,6 +94,10 @@ class TrainConfig:
     async_learner: bool = False
     sync_every: int = 50
     learner_threads: int = 0
+    ray_address: str | None = None
+    learner_gpus: float = 0.0
+    learner_timeout: float = 5.0
+    learner_wait: float = 300.0
 
     def __post_init__(self) -> None:
         for name in ("total_steps", "eval_episodes", "checkpoint_every", "buffer_capacity",
@@ -91,6 +107,9 @@ class TrainConfig:
         for name in ("learning_starts", "eval_every"):
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"TrainConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if self.learner_gpus < 0 or self.learner_timeout <= 0 or self.learner_wait <= 0:
+            raise ValueError("TrainConfig: learner_gpus must be >= 0 and learner_timeout, "
+                             "learner_wait > 0")
 
 
 @dataclass
@@ -218,6 +237,8 @@ class Trainer:
         self._next_eval = self.config.eval_every or None
         self._wall_offset = 0.0
         self._buffer_lock = threading.Lock()
+        self.learner: Learner | None = None
+        """The background learner of the current or last :meth:`run` (``None``: inline)."""
 
     # --- checkpoints -------------------------------------------------------------------------
 
@@ -277,34 +298,43 @@ class Trainer:
                         seed=self.config.seed + 10_000 + len(self.evaluations))
 
     def run(self) -> TrainResult:
-        """Train until ``total_steps`` env steps; Ctrl-C stops the robot, saves and returns."""
+        """Train until ``total_steps`` env steps.
+
+        Ctrl-C (or SIGTERM) stops the robot, saves a checkpoint and returns with
+        ``interrupted``; any other exception (a driver timeout, a policy error, an unreachable
+        learner) stops the robot first, then saves the checkpoint and buffers, then re-raises.
+        """
         cfg = self.config
         self._t0 = time.monotonic()
         logs = _RunLogs(self.run_dir, cfg, self.step)
         sampler = MixedSampler(self.demo_buffer, self.replay_buffer, self.sac_config.batch_size,
                                self.sac_config.demo_fraction)
         interrupted = False
-        previous = signal.getsignal(signal.SIGTERM)
-        signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
         if cfg.learner_threads:
             torch.set_num_threads(cfg.learner_threads)
-        learner = _LearnerThread(self, sampler, logs.rate) if cfg.async_learner else None
+        learner = self.learner = self._make_learner(sampler, logs.rate)  # before the handler:
+        # Ray installs its own SIGTERM handler when it starts
+        previous = signal.getsignal(signal.SIGTERM)
+        signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
         act = learner.act if learner is not None else self.agent.act
         metrics: dict = {}
+        error: BaseException | None = None
         try:
-            obs, _ = self.env.reset(seed=episode_seed(cfg.seed, self.episode))
-            ep_return, ep_len = 0.0, 0
             if learner is not None:
                 learner.start()
+            obs, _ = self.env.reset(seed=episode_seed(cfg.seed, self.episode))
+            ep_return, ep_len = 0.0, 0
             while self.step < cfg.total_steps:
                 action = act(obs)
                 next_obs, reward, terminated, truncated, info = self.env.step(action)
-                self._store(obs, info.get("intervene_action", action), reward, next_obs,
-                            terminated, truncated, intervened=info.get("intervention", "none")
-                            != "none")
+                executed = info.get("intervene_action", action)
+                intervened = info.get("intervention", "none") != "none"
+                self._store(obs, executed, reward, next_obs, terminated, truncated, intervened)
                 ep_return += float(reward)
                 ep_len += 1
                 if learner is not None:
+                    learner.on_transition(obs, executed, reward, next_obs, terminated,
+                                          truncated, intervened=intervened)
                     learner.after_env_step()
                     metrics = learner.metrics
                 elif self.step > cfg.learning_starts:
@@ -323,18 +353,39 @@ class Trainer:
             interrupted = True
             _stop_robot(self.base_env)
             log.warning("interrupted at step %d: saving a checkpoint", self.step)
+        except BaseException as exc:  # a driver fault, a policy error, a lost learner
+            error = exc
+            _stop_robot(self.base_env)  # the robot first, then the bookkeeping
+            log.error("training stopped at step %d by %r: saving a checkpoint", self.step, exc)
         finally:
             if learner is not None:
                 learner.stop()
             signal.signal(signal.SIGTERM, previous)
             logs.close_bar()
-        if not interrupted and self._next_eval is not None and (
+        if error is None and not interrupted and self._next_eval is not None and (
                 not self.evaluations or self.evaluations[-1]["step"] != self.step):
             self._evaluate(logs)
-        self.save()
-        logs.close()
+        try:
+            self.save()
+        except Exception:
+            if error is None:
+                raise
+            log.exception("the checkpoint after the fault could not be written")
+        finally:
+            logs.close()
+        if error is not None:
+            raise error
         return TrainResult(self.step, self.episode, list(self.evaluations),
                            self.terminated_at_step, interrupted, self._elapsed())
+
+    def _make_learner(self, sampler: MixedSampler, rate: "_Rate") -> Learner | None:
+        if self.config.ray_address:
+            from autoserl.distributed import RayLearner
+
+            return RayLearner(self, rate)
+        if self.config.async_learner:
+            return ThreadLearner(self, sampler, rate)
+        return None
 
     def _store(self, obs, executed, reward, next_obs, terminated, truncated,
                intervened: bool) -> None:
@@ -346,7 +397,7 @@ class Trainer:
         self.step += 1
 
     def _end_episode(self, info: dict, ep_return: float, ep_len: int, logs: "_RunLogs",
-                     learner: "_LearnerThread | None") -> None:
+                     learner: Learner | None) -> None:
         stats = info.get("episode_interventions", {})
         if info.get("termination_fired"):
             self.terminated_at_step = self.step
@@ -434,95 +485,7 @@ class _RunLogs:
             self.tb.close()
 
 
-class _LearnerThread:
-    """The learner beside the env loop: updates as data arrives, never past
-    ``updates_per_step`` learner steps per env step, and hands the actor a fresh policy copy
-    every ``sync_every`` env steps."""
-
-    def __init__(self, trainer: Trainer, sampler: MixedSampler, rate: "_Rate"):
-        self.trainer, self.sampler, self.rate = trainer, sampler, rate
-        agent = trainer.agent
-        self.policy = agent.make_policy(agent.device, seed=trainer.config.seed + 3)
-        self.act = self.policy.act
-        self.metrics: dict = {}
-        self.error: BaseException | None = None
-        self._update_lock = threading.Lock()  # held while an update is in flight
-        self._wake = threading.Condition()
-        self._running = threading.Event()
-        self._running.set()
-        self._stop = False
-        self._thread = threading.Thread(target=self._loop, name="autoserl-learner", daemon=True)
-        self._learner_steps = 0
-
-    def start(self) -> None:
-        # Shorter GIL hand-offs: each torch op the learner issues needs the interpreter back.
-        self._switch_interval = sys.getswitchinterval()
-        sys.setswitchinterval(min(self._switch_interval, 0.0005))
-        self._thread.start()
-
-    def after_env_step(self) -> None:
-        if self.error is not None:
-            raise RuntimeError("the learner thread failed") from self.error
-        if self.trainer.step % self.trainer.config.sync_every == 0:
-            with self._update_lock:  # never copy weights half-way through an Adam step
-                self.policy.load_from(self.trainer.agent)
-        with self._wake:
-            self._wake.notify()
-        # Keep the update-to-data ratio: an env faster than the learner waits for it (and
-        # lets it have the interpreter) instead of running ahead on a stale policy.
-        lag_limit = self.trainer.config.sync_every
-        while (self._allowed() - self._learner_steps > lag_limit and self.error is None
-               and self._thread.is_alive()):
-            time.sleep(0.001)
-
-    def _allowed(self) -> int:
-        cfg = self.trainer.config
-        return max(0, self.trainer.step - cfg.learning_starts) * cfg.updates_per_step
-
-    def _loop(self) -> None:
-        try:
-            while True:
-                with self._wake:
-                    while not self._stop and (not self._running.is_set()
-                                              or self._learner_steps >= self._allowed()):
-                        self._wake.wait(timeout=0.1)
-                    if self._stop:
-                        return
-                with self._update_lock:
-                    if not self._running.is_set():
-                        continue
-                    with self.trainer._buffer_lock:
-                        batches = [self.sampler.sample()
-                                   for _ in range(self.trainer.agent.config.critic_actor_ratio)]
-                    self.metrics = self.trainer.agent.train_step(iter(batches).__next__)
-                    self._learner_steps += 1
-                    self.rate.updates += 1
-        except BaseException as exc:  # surfaced in the env loop by after_env_step
-            self.error = exc
-
-    @contextlib.contextmanager
-    def paused(self):
-        self._running.clear()
-        self._update_lock.acquire()  # an update in flight finishes before the caller reads
-        try:
-            yield
-        finally:
-            self._update_lock.release()
-            self._running.set()
-            with self._wake:
-                self._wake.notify()
-
-    def stop(self) -> None:
-        with self._wake:
-            self._stop = True
-            self._wake.notify()
-        if self._thread.is_alive():
-            self._thread.join(timeout=60)
-        if hasattr(self, "_switch_interval"):
-            sys.setswitchinterval(self._switch_interval)
-
-
-def _paused(learner: _LearnerThread | None):
+def _paused(learner: Learner | None):
     return learner.paused() if learner is not None else contextlib.nullcontext()
 
 

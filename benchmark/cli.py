@@ -19,6 +19,7 @@ COMMAND_MODULES = [
     "demo",
     "speed",
     "plan",
+    "run",
 ]
 
 

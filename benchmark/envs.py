@@ -29,7 +29,9 @@ def make_env(task: str, obs_mode: str = "state", seed: int | None = None,
              **options: Any) -> gym.Env:
     """The task ``task`` as a numpy, unbatched gymnasium env keeping the DESIGN.md contract
     (no intervention wrapper). ``obs_mode``: ``"state"`` or ``"image"``. ``seed`` seeds the first
-    reset. ``options`` go to :class:`benchmark.tasks.contract.InsertionEnv` (``noise``,
+    reset. Tasks: ``plug_insertion``, ``usb_insertion`` (Franka), ``tape_hanging``,
+    ``hanger_hanging``, ``spoon_hanging``, ``drawer_opening`` (UR5 + Inspire hand).
+    ``options`` go to :class:`benchmark.tasks.contract.InsertionEnv` (``noise``,
     ``jitter``, ``positional_variation``, ``position_range``, ``max_episode_steps``,
     ``image_size``, ``render_backend``, ``render_mode``, ``planner``, ``reference_start``).
 

@@ -15,7 +15,8 @@ from real.env import EnvSettings, RealRobotEnv, RegionSuccess
 from real.inputs import KeySource, TerminalKeySource
 from real.interfaces import Arm, Camera, Gripper, Hand, Teleop
 
-__all__ = ["Drivers", "env_settings", "make_drivers", "make_env", "make_teleop"]
+__all__ = ["Drivers", "env_settings", "make_drivers", "make_env", "make_sim_drivers",
+           "make_teleop", "describe"]
 
 
 @dataclass
@@ -51,6 +52,20 @@ def make_drivers(config: RealConfig) -> Drivers:
         from real.realsense import RealSenseCamera
 
         cameras = {c.name: RealSenseCamera(c.realsense) for c in config.cameras}
+    return Drivers(arm=arm, gripper=gripper, hand=hand, cameras=cameras)
+
+
+def make_sim_drivers(config: RealConfig) -> Drivers:
+    """Stand-ins for the config's devices — a simulated compliant arm starting at the home pose,
+    an in-memory gripper or hand, synthetic cameras at the configured size — so the commands
+    rehearse a lab session (same safety box, timing, reward and code path) without hardware."""
+    from real.fakes import FakeCamera, FakeGripper, FakeHand, SimArm, SimArmConfig
+
+    arm = SimArm(SimArmConfig(initial_pose=config.episode.home_pose))
+    gripper = FakeGripper() if config.gripper is not None else None
+    hand = FakeHand() if config.hand is not None else None
+    cameras: dict[str, Camera] = {c.name: FakeCamera(size=tuple(c.realsense.size))
+                                  for c in config.cameras}
     return Drivers(arm=arm, gripper=gripper, hand=hand, cameras=cameras)
 
 

@@ -418,6 +418,14 @@ class RealRobotEnv(gym.Env):
     def elapsed_steps(self) -> int:
         return self._episode.steps
 
+    def stop(self) -> None:
+        """Stop the arm (and hand/gripper) now; the env refuses to move until ``reset()``.
+        What the trainer calls on Ctrl-C and on any fault in the training loop."""
+        if self.fault is None:
+            self.emergency_stop("stop requested")
+        else:  # already stopped by the fault itself; stopping again costs nothing
+            stop_everything([self.raw_arm.stop])
+
     def hold(self) -> None:
         """Stop moving and wait (e.g. while the learner is unreachable); not a fault."""
         self.raw_arm.stop()

@@ -189,7 +189,7 @@ def reference_q(critic, obs, action, e: int) -> torch.Tensor:
 
 @pytest.mark.parametrize("ensemble", [2, 10])
 def test_ensemble_matches_per_critic_reference(ensemble):
-    agent = SACAgent(SPEC, 6, SACConfig(critic_ensemble_size=ensemble, device="cpu",
+    agent = SACAgent(SPEC, 6, SACConfig(critic_ensemble_size=ensemble, device="cpu", compile=False,
                                         hidden_dims=(64, 32)), seed=0)
     critic = agent.critic
     obs, action = state_batch(33), torch.rand(33, 6) * 2 - 1
@@ -207,7 +207,7 @@ def test_ensemble_matches_per_critic_reference(ensemble):
 def test_one_pass_critic_and_actor_gradients_match_separate_passes():
     """``q_and_policy_q``: weight gradients from the critic loss only, the actor's Q-gradient
     reaching the policy actions only — exactly as two passes with detached weights."""
-    agent = SACAgent(SPEC, 6, SACConfig(device="cpu", hidden_dims=(32, 32)), seed=1)
+    agent = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=False, hidden_dims=(32, 32)), seed=1)
     critic = agent.critic
     obs, data_a = state_batch(16, seed=1), torch.rand(16, 6) * 2 - 1
     policy_a = (torch.rand(16, 6) * 2 - 1).requires_grad_()
@@ -229,7 +229,7 @@ def test_one_pass_critic_and_actor_gradients_match_separate_passes():
 
 
 def test_network_input_is_independent_of_dict_key_order():
-    agent = SACAgent(SPEC, 6, SACConfig(device="cpu"), seed=0)
+    agent = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=False), seed=0)
     obs = {"state": {k: v.numpy()[0] for k, v in state_batch(1)["state"].items()}}
     shuffled = {"state": dict(reversed(list(obs["state"].items())))}
     np.testing.assert_array_equal(agent.act(obs, deterministic=True),
@@ -254,7 +254,7 @@ def filled_replay(n: int = 64, seed: int = 0) -> ReplayBuffer:
 
 
 def test_td_target_bootstraps_through_truncation_not_termination():
-    agent = SACAgent(SPEC, 6, SACConfig(device="cpu"), seed=0)
+    agent = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=False), seed=0)
     batch = to_batch(filled_replay().gather(np.arange(64)))
     state = agent.generator.get_state()
     target = agent.td_target(batch)
@@ -269,7 +269,7 @@ def test_td_target_bootstraps_through_truncation_not_termination():
 
 
 def test_update_returns_tensors_and_moves_targets_softly():
-    agent = SACAgent(SPEC, 6, SACConfig(device="cpu"), seed=0)
+    agent = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=False), seed=0)
     batch = filled_replay().sample(64)
     before = [p.detach().clone() for p in agent.target_critic.parameters()]
     online_before = [p.detach().clone() for p in agent.critic.parameters()]
@@ -290,13 +290,13 @@ def test_update_returns_tensors_and_moves_targets_softly():
 
 
 def test_temperature_and_entropy_target_defaults():
-    agent = SACAgent(SPEC, 6, SACConfig(device="cpu"), seed=0)
+    agent = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=False), seed=0)
     assert agent.target_entropy == -3.0
     assert float(agent.temperature) == pytest.approx(0.01)
 
 
 def test_serl_subsampled_target_uses_two_of_ten():
-    agent = SACAgent(SPEC, 6, SACConfig.serl(device="cpu"), seed=0)
+    agent = SACAgent(SPEC, 6, SACConfig.serl(device="cpu", compile=False), seed=0)
     assert agent.config.critic_actor_ratio == 4
     members = agent._target_members()
     assert members is not None and members.shape == (2,) and members.unique().numel() == 2
@@ -305,7 +305,7 @@ def test_serl_subsampled_target_uses_two_of_ten():
 
 
 def test_state_dict_round_trip_continues_identically(tmp_path):
-    cfg = SACConfig(device="cpu", hidden_dims=(64, 64))
+    cfg = SACConfig(device="cpu", compile=False, hidden_dims=(64, 64))
     buf = filled_replay()
     agent = SACAgent(SPEC, 6, cfg, seed=0)
     agent.fit_state_normalizer(buf)
@@ -326,7 +326,7 @@ def test_state_dict_round_trip_continues_identically(tmp_path):
 
 def test_state_normalizer_uses_demo_statistics_with_a_floor():
     buf = filled_replay()
-    agent = SACAgent(SPEC, 6, SACConfig(device="cpu"), seed=0)
+    agent = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=False), seed=0)
     mean, std = agent.fit_state_normalizer(buf)
     flat = np.concatenate([buf.stored_observations(f"state/{k}") for k in SPEC.state_keys], 1)
     np.testing.assert_allclose(mean.numpy(), flat.mean(0), rtol=1e-5, atol=1e-6)
@@ -365,7 +365,7 @@ def test_image_agent_acts_and_updates():
            "images": {"wrist_1": np.zeros((32, 32, 3), np.uint8),
                       "wrist_2": np.zeros((32, 32, 3), np.uint8)}}
     spec = ObsSpec.from_observation(obs)
-    cfg = SACConfig(device="cpu", image_keys=("wrist_1", "wrist_2"), cnn_channels=8,
+    cfg = SACConfig(device="cpu", compile=False, image_keys=("wrist_1", "wrist_2"), cnn_channels=8,
                     hidden_dims=(32, 32))
     agent = SACAgent(spec, 6, cfg, seed=0)
     buf = ReplayBuffer(64, spec, 6, seed=0)
@@ -392,7 +392,7 @@ def test_benchmark_script_runs():
 
 def test_policy_copy_acts_like_the_agent_and_follows_it():
     buf = filled_replay()
-    agent = SACAgent(SPEC, 6, SACConfig(device="cpu", hidden_dims=(32, 32)), seed=0)
+    agent = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=False, hidden_dims=(32, 32)), seed=0)
     agent.fit_state_normalizer(buf)
     policy = agent.make_policy(seed=5)
     obs = {"state": {k: v.numpy()[0] for k, v in state_batch(1)["state"].items()}}
@@ -402,3 +402,159 @@ def test_policy_copy_acts_like_the_agent_and_follows_it():
     policy.load_from(agent)
     np.testing.assert_array_equal(policy.act(obs, True), agent.act(obs, True))
     assert policy.act(obs).shape == (6,)
+
+
+# --- torch.compile, the direct fused Adam step -------------------------------------------------
+
+
+def test_compiled_update_matches_eager():
+    """Same seed, same batches: the compiled update gives the eager one's losses and weights
+    (to float rounding: inductor fuses and reorders, and its tanh is 2/(1+exp(−2x))−1)."""
+    buf = filled_replay()
+    batches = [buf.sample(64) for _ in range(6)]
+    agents = {c: SACAgent(SPEC, 6, SACConfig(device="cpu", compile=c), seed=3)
+              for c in (False, True)}
+    for agent in agents.values():
+        agent.fit_state_normalizer(buf)
+    assert agents[True].compiled and not agents[False].compiled
+    with torch_threads(1):
+        for i, batch in enumerate(batches):
+            got = {c: metrics_to_floats(a.update(batch, update_actor=i % 2 == 1))
+                   for c, a in agents.items()}
+            assert got[True].keys() == got[False].keys()
+            for key in got[False]:
+                assert got[True][key] == pytest.approx(got[False][key], rel=1e-4, abs=1e-5), key
+    for net in ("critic", "target_critic", "actor"):
+        for p, q in zip(getattr(agents[True], net).parameters(),
+                        getattr(agents[False], net).parameters()):
+            torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(agents[True].log_temperature, agents[False].log_temperature)
+
+
+def test_compiled_state_dict_round_trip_continues_identically(tmp_path):
+    buf = filled_replay()
+    agent = SACAgent(SPEC, 6, SACConfig(device="cpu"), seed=0)  # compile is the default
+    agent.fit_state_normalizer(buf)
+    with torch_threads(1):
+        for _ in range(2):
+            agent.train_step(lambda: buf.sample(64))
+        torch.save(agent.state_dict(), tmp_path / "agent.pt")
+        restored = SACAgent.from_state_dict(torch.load(tmp_path / "agent.pt", weights_only=False))
+        assert agent.compiled and restored.compiled and restored.config.compile
+        batch = buf.sample(64)
+        a, b = metrics_to_floats(agent.update(batch)), metrics_to_floats(restored.update(batch))
+    assert a == b
+    for p, q in zip(agent.critic.parameters(), restored.critic.parameters()):
+        assert torch.equal(p, q)
+    # an eager agent continues from the compiled agent's checkpoint
+    eager = SACAgent.from_state_dict({**agent.state_dict(),
+                                      "config": {**agent.config.to_dict(), "compile": False}})
+    assert not eager.compiled and eager.num_updates == agent.num_updates
+
+
+def test_compile_failure_falls_back_to_eager(monkeypatch):
+    def broken_compile(fn, **kwargs):
+        def call(*args):
+            raise RuntimeError("simulated: inductor found no working C++ compiler")
+        return call
+
+    buf = filled_replay()
+    batch = buf.sample(32)
+    reference = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=False), seed=0)
+    monkeypatch.setattr(torch, "compile", broken_compile)
+    agent = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=True), seed=0)
+    assert agent.compiled  # not known until the first update
+    with pytest.warns(RuntimeWarning, match="continuing eagerly"):
+        m = agent.update(batch)
+    assert not agent.compiled
+    assert metrics_to_floats(m) == metrics_to_floats(reference.update(batch))
+    assert agent.num_updates == 1
+    for p, q in zip(agent.critic.parameters(), reference.critic.parameters()):
+        assert torch.equal(p, q)
+    # an error that eager mode raises too is the caller's
+    agent2 = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=True), seed=0)
+    bad = buf.sample(32)
+    bad = bad._replace(actions=bad.actions[:, :3])
+    with pytest.raises(RuntimeError):
+        agent2.update(bad)
+    assert agent2.compiled
+
+
+def test_direct_fused_adam_step_matches_optimizer_step(monkeypatch):
+    """The update's direct ``torch._fused_adam_`` calls are ``Adam(fused=True).step()``,
+    bit for bit, including the critic-only updates that leave the actor's moments alone."""
+    import autoserl.learner.sac as sac
+
+    buf = filled_replay()
+    batches = [buf.sample(32) for _ in range(4)]
+    agents = [SACAgent(SPEC, 6, SACConfig(device="cpu", compile=False), seed=0) for _ in "ab"]
+    assert agents[0].optimizer.defaults["fused"]
+    for i, batch in enumerate(batches):
+        agents[0].update(batch, update_actor=i % 2 == 1)
+        with monkeypatch.context() as m:
+            m.setattr(sac, "_fused_adam_step", lambda opt: opt.step())
+            agents[1].update(batch, update_actor=i % 2 == 1)
+    for net in ("critic", "actor", "target_critic"):
+        for p, q in zip(getattr(agents[0], net).parameters(),
+                        getattr(agents[1], net).parameters()):
+            assert torch.equal(p, q)
+    sa, sb = (a.optimizer.state_dict()["state"] for a in agents)
+    assert sa.keys() == sb.keys()
+    for k in sa:
+        for name in ("step", "exp_avg", "exp_avg_sq"):
+            assert torch.equal(sa[k][name], sb[k][name]), (k, name)
+
+
+def test_compiled_updates_run_in_a_learner_thread():
+    """The trainer's async learner updates from a background thread (compiling there too)."""
+    import threading
+
+    buf = filled_replay()
+    agent = SACAgent(SPEC, 6, SACConfig(device="cpu"), seed=0)
+    policy = agent.make_policy(seed=1)
+    out: dict = {}
+
+    def learn():
+        try:
+            with torch_threads(1):
+                for _ in range(3):
+                    out["m"] = agent.train_step(lambda: buf.sample(64))
+        except BaseException as exc:  # pragma: no cover - reported below
+            out["error"] = exc
+
+    thread = threading.Thread(target=learn)
+    thread.start()
+    obs = {"state": {k: v.numpy()[0] for k, v in state_batch(1)["state"].items()}}
+    while thread.is_alive():
+        assert policy.act(obs).shape == (6,)
+        thread.join(timeout=0.05)
+    assert "error" not in out, out.get("error")
+    assert agent.compiled and agent.num_updates == 6
+    assert all(np.isfinite(v) for v in metrics_to_floats(out["m"]).values())
+
+
+def test_agents_of_different_layouts_each_stay_compiled():
+    """A second agent whose observations lack a key of the first (a hand instead of a gripper,
+    as when a suite worker moves from plug insertion to a UR5 task) compiles its own graph."""
+    import warnings
+
+    import gymnasium as gym
+
+    def space(extra, n):
+        def v(k):
+            return gym.spaces.Box(-np.inf, np.inf, (k,), np.float64)
+        return gym.spaces.Dict({"state": gym.spaces.Dict(
+            {"tcp_pose": v(7), "tcp_vel": v(6), "tcp_wrench": v(6), extra: v(n)})})
+
+    for extra, n in (("gripper", 1), ("hand", 6)):
+        obs_space = space(extra, n)
+        spec = ObsSpec.from_space(obs_space)
+        agent = SACAgent(spec, 6, SACConfig(batch_size=16, hidden_dims=(32, 32)), seed=0)
+        buffer = ReplayBuffer(64, spec, 6, seed=0)
+        obs = {"state": {k: np.ones(s.shape) for k, s in obs_space["state"].spaces.items()}}
+        for _ in range(20):
+            buffer.add(obs, np.zeros(6, np.float32), 0.0, obs, False, False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)  # a fallback to eager warns
+            agent.train_step(lambda b=buffer: b.sample(16))
+        assert agent.compiled, extra

@@ -6,6 +6,17 @@ Examples::
     autoserl train --task plug_insertion --method serl --num-demos 20 --run-dir runs/plug-serl
     autoserl train --run-dir runs/plug --resume                               # continue a run
     autoserl eval runs/plug --episodes 50
+
+On a lab robot (the config of ``real/configs/``, the demo from ``autoserl record-demo``)::
+
+    autoserl train --robot cell.toml --demo demos/plug.npz --run-dir runs/real-plug
+    autoserl train --robot cell.toml --demo demos/plug.npz --run-dir runs/real-plug \
+        --ray ray://gpu-box:10001 --learner-gpus 1       # learner on the GPU machine
+    autoserl train --robot cell.toml --sim --demo demos/plug.npz --run-dir runs/rehearsal
+
+``--sim`` puts a simulated arm (and hand, gripper, cameras) behind the same env: a rehearsal of
+the robot's code path without hardware. A robot run evaluates only when asked
+(``--eval-every``, or ``autoserl eval`` afterwards): 50 episodes take the robot a while.
 """
 
 from __future__ import annotations
@@ -15,6 +26,7 @@ import json
 import logging
 from dataclasses import asdict, fields
 from pathlib import Path
+from typing import Any, Callable
 
 from autoserl import tasks
 from autoserl.demo import Demonstration
@@ -56,37 +68,111 @@ def _run_config(args: argparse.Namespace) -> dict:
     saved = run_dir / RUN_CONFIG
     if args.resume and saved.is_file():
         config = json.loads(saved.read_text())
-        if args.steps is not None:  # extending a run's budget is the one change allowed
+        if args.steps is not None:  # extending a run's budget is allowed ...
             config["train"]["total_steps"] = args.steps
+        if args.ray:  # ... and so is moving the learner
+            config["train"]["ray_address"] = args.ray
         return config
     if args.resume:
         raise ValueError(f"--resume: {saved} not found; start the run without --resume")
     if saved.is_file():
         raise ValueError(f"{run_dir} already holds a run; pass --resume to continue it or "
                          f"choose another --run-dir")
-    if not args.task:
+    robot = None
+    if args.robot:
+        robot = _robot_entry(args, run_dir)
+    elif args.sim:
+        raise ValueError("--sim rehearses a lab robot: use it with --robot CONFIG")
+    elif not args.task:
         raise ValueError("--task is required for a new run (known tasks: "
                          f"{', '.join(tasks.task_names())})")
     train = _overrides(args, TrainConfig, "")
     if args.steps is not None:
         train["total_steps"] = args.steps
+    if args.ray:
+        train["ray_address"] = args.ray
+    if robot is not None and args.eval_every is None:
+        train["eval_every"] = 0
+    if robot is not None and args.async_learner is None:
+        # A robot keeps its 10 Hz: updates never run between a command and the next one.
+        train["async_learner"] = True
+    return make_run_config(
+        robot["task"] if robot else args.task, args.method, num_demos=args.num_demos,
+        train=train, sac=_overrides(args, SACConfig, "sac_"),
+        interventions=_overrides(args, InterventionConfig, "iv_"),
+        env_options=json.loads(args.env_options) if args.env_options else {},
+        obs_mode=args.obs, planner=args.planner, demo_files=args.demo or [], robot=robot)
+
+
+def make_run_config(task: str, method: str = "autoserl", *, num_demos: int = 1,
+                    train: dict | None = None, sac: dict | None = None,
+                    interventions: dict | None = None, env_options: dict | None = None,
+                    obs_mode: str = "state", planner: str = "task",
+                    demo_files: list[str] | None = None, robot: dict | None = None,
+                    human: dict | None = None) -> dict:
+    """The ``run_config.json`` of one training run: every setting, defaults resolved (also
+    what ``autoserl-bench run`` writes for each run of an experiment)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
     return {
-        "task": args.task,
-        "method": args.method,
-        "obs_mode": args.obs,
-        "planner": args.planner,
-        "num_demos": args.num_demos,
-        "demo_files": args.demo or [],
-        "env_options": json.loads(args.env_options) if args.env_options else {},
-        "train": asdict(TrainConfig(**train)),
-        "sac": SACConfig(**_overrides(args, SACConfig, "sac_")).to_dict(),
-        "interventions": (asdict(InterventionConfig(**_overrides(args, InterventionConfig, "iv_")))
-                          if args.method == "autoserl" else None),
+        "task": task,
+        "robot": robot,
+        "method": method,
+        "obs_mode": obs_mode,
+        "planner": planner,
+        "num_demos": int(num_demos),
+        "demo_files": list(demo_files or []),
+        "env_options": dict(env_options or {}),
+        "train": asdict(TrainConfig(**(train or {}))),
+        "sac": SACConfig(**(sac or {})).to_dict(),
+        "interventions": (asdict(InterventionConfig(**(interventions or {})))
+                          if method == "autoserl" else None),
+        "human": human,
     }
 
 
-def build_trainer(config: dict, run_dir: Path, progress: bool = True) -> Trainer:
+def _robot_entry(args: argparse.Namespace, run_dir: Path) -> dict:
+    """Validate the lab config now and keep a copy with the run (resume reads the copy)."""
+    from real.config import load_config
+
+    source = Path(args.robot)
+    config = load_config(source)
+    if not args.demo:
+        raise ValueError("a robot run starts from the demonstration you recorded: pass "
+                         "--demo PATH (see `autoserl record-demo`)")
+    if args.method == "serl" and args.num_demos != len(args.demo):
+        raise ValueError("on a robot the demo buffer holds the demo files you pass: give "
+                         "--demo once per demonstration")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    copy = run_dir / f"robot_config{source.suffix}"
+    copy.write_text(source.read_text())
+    return {"config": str(copy.resolve()), "source": str(source.resolve()),
+            "sim": bool(args.sim), "task": config.task, "robot": config.robot}
+
+
+def _robot_env(robot: dict):
+    from autoserl.commands.robot import open_robot_env
+    from real.config import load_config
+
+    return open_robot_env(load_config(robot["config"]), robot["sim"])
+
+
+def build_trainer(config: dict, run_dir: Path, progress: bool = True,
+                  env_wrapper: Callable[[Any, list[Demonstration]], Any] | None = None
+                  ) -> Trainer:
+    """The trainer a run config describes. ``env_wrapper(env, demos)`` wraps the training env
+    (not the evaluation env), e.g. with the benchmark's simulated human for HIL-SERL."""
     task = config["task"]
+    train = TrainConfig(**{**config["train"], "progress": progress})
+    iv = config["interventions"]
+    interventions = InterventionConfig(**iv) if iv is not None else None
+    sac = SACConfig.from_dict(config["sac"])
+    robot = config.get("robot")
+    if robot:
+        # One robot: it collects and evaluates; moves take straight slerp paths (no scene).
+        demos = [Demonstration.load(p) for p in config["demo_files"]]
+        return Trainer(_robot_env(robot), demos, run_dir, interventions=interventions, sac=sac,
+                       config=train)
     if config["demo_files"]:
         demos = [Demonstration.load(p) for p in config["demo_files"]]
     else:
@@ -94,15 +180,13 @@ def build_trainer(config: dict, run_dir: Path, progress: bool = True) -> Trainer
     env_kwargs = {"obs_mode": config["obs_mode"], **config["env_options"]}
     env = tasks.make_env(task, **env_kwargs)
     eval_env = tasks.make_env(task, **env_kwargs)
-    train = TrainConfig(**{**config["train"], "progress": progress})
-    iv = config["interventions"]
     planner = None
     if iv is not None and config.get("planner", "task") == "task":
         planner = tasks.make_planner(task, env)
-    return Trainer(env, demos, run_dir,
-                   interventions=InterventionConfig(**iv) if iv is not None else None,
-                   sac=SACConfig.from_dict(config["sac"]), config=train, eval_env=eval_env,
-                   planner=planner)
+    if env_wrapper is not None:
+        env = env_wrapper(env, demos)
+    return Trainer(env, demos, run_dir, interventions=interventions, sac=sac, config=train,
+                   eval_env=eval_env, planner=planner)
 
 
 def train(args: argparse.Namespace) -> int:
@@ -154,6 +238,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train SERL or AutoSERL on a task",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", help="task name (see `autoserl tasks`)")
+    p.add_argument("--robot", metavar="CONFIG",
+                   help="train on the lab robot of this config instead of a simulated task")
+    p.add_argument("--sim", action="store_true",
+                   help="with --robot: a simulated arm behind the robot's env (no hardware)")
+    p.add_argument("--ray", metavar="ADDRESS",
+                   help="run the learner in its own process on Ray: a cluster address, or "
+                        "'local' to start a local Ray instance")
     p.add_argument("--run-dir", required=True, help="checkpoints, metrics and logs go here")
     p.add_argument("--method", choices=METHODS, default="autoserl",
                    help="autoserl: interventions on; serl: none (default autoserl)")

@@ -15,6 +15,11 @@ Run ``python -m autoserl.learner.bench`` (``--help`` for options). It measures, 
 Each figure is repeated (``--repeats``) and quoted as best and median: the machines are shared,
 so other load only ever slows a run down.
 
+The defaults measure what the trainer runs: ``hil`` is ``SACConfig()`` as it stands (HIL-SERL's
+two critics, ``torch.compile`` on, float32 matmuls) and the thread count is torch's default, as
+the trainer leaves it (``TrainConfig.learner_threads = 0``). ``hil+eager`` is the same without
+``torch.compile``; ``@medium`` allows bfloat16 matmuls (AMX), an opt-in.
+
 Threads: ``--threads N`` calls ``torch.set_num_threads(N)`` (intra-op threads) before anything
 runs; the default is torch's own (one per core). On a 2-CPU machine shared with an env process,
 1 thread is the robust choice: an OpenMP thread that loses its core stalls every op.
@@ -172,12 +177,13 @@ class NaiveSAC:
 def measure(name: str, demo: ReplayBuffer, replay: ReplayBuffer, batch_size: int = 256,
             updates: int = 200, repeats: int = 5, warmup: int = 30, device: str = "auto"
             ) -> dict[str, list[float]]:
-    """Rates of one named config (``hil``, ``serl`` or ``baseline``, optionally ``+compile`` and
-    ``@medium``/``@high``) on batches drawn half from ``demo`` and half from ``replay``."""
+    """Rates of one named config (``hil``, ``serl`` or ``baseline``, optionally ``+compile`` or
+    ``+eager`` and ``@medium``/``@high``) on batches drawn half from ``demo`` and half from
+    ``replay``."""
     base, precision, compiled = _parse(name)
     make = SACConfig.serl if base == "serl" else SACConfig
-    cfg = make(batch_size=batch_size, device=device, matmul_precision=precision,
-               compile=compiled)
+    options: dict = {} if compiled is None else {"compile": compiled}
+    cfg = make(batch_size=batch_size, device=device, matmul_precision=precision, **options)
     torch.set_float32_matmul_precision(precision)
     sampler = MixedSampler(demo, replay, batch_size, cfg.demo_fraction,
                            device=cfg.resolved_device())
@@ -194,6 +200,7 @@ def measure(name: str, demo: ReplayBuffer, replay: ReplayBuffer, batch_size: int
                       warmup // 2),
     }
     res["grad"] = [r * cfg.critic_actor_ratio for r in res["step"]]
+    res["compiled"] = [float(agent.compiled)]  # whether compiling worked (else eager fallback)
     return res
 
 
@@ -205,13 +212,14 @@ def run(configs: list[str], batch_size: int = 256, updates: int = 200, repeats: 
             for name in configs}
 
 
-def _parse(name: str) -> tuple[str, str, bool]:
-    """``"hil+compile@medium"`` → ``("hil", "medium", True)``."""
+def _parse(name: str) -> tuple[str, str, bool | None]:
+    """``"hil+compile@medium"`` → ``("hil", "medium", True)``; ``+eager`` → ``False``; no flag
+    → ``None`` (``SACConfig``'s default)."""
     head, _, precision = name.partition("@")
     base, _, flag = head.partition("+")
-    if flag not in ("", "compile"):
-        raise ValueError(f"unknown option {flag!r} in {name!r} (only +compile)")
-    return base, precision or "highest", flag == "compile"
+    if flag not in ("", "compile", "eager"):
+        raise ValueError(f"unknown option {flag!r} in {name!r} (+compile or +eager)")
+    return base, precision or "highest", {"": None, "compile": True, "eager": False}[flag]
 
 
 def _fmt(rates: list[float]) -> str:
@@ -220,11 +228,13 @@ def _fmt(rates: list[float]) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--configs", default="hil,hil+compile,serl,baseline",
-                        help="comma-separated: hil (ensemble 2), serl (10 critics, subsample 2), "
-                             "baseline (straightforward two-critic SAC); append +compile for "
-                             "torch.compile and @medium or @high for that float32 matmul "
-                             "precision (default @highest), e.g. hil+compile@medium")
+    parser.add_argument("--configs", default="hil,baseline",
+                        help="comma-separated: hil (ensemble 2, SACConfig() as the trainer uses "
+                             "it), serl (10 critics, subsample 2), baseline (straightforward "
+                             "two-critic SAC); append +compile or +eager to force "
+                             "torch.compile on or off (default: SACConfig's, on), and @medium "
+                             "or @high for that float32 matmul precision (default @highest), "
+                             "e.g. hil+eager,hil@medium")
     parser.add_argument("--batch-size", type=int, default=256)
     parser.add_argument("--updates", type=int, default=200, help="updates per timed repeat")
     parser.add_argument("--repeats", type=int, default=5)
@@ -246,13 +256,16 @@ def main(argv: list[str] | None = None) -> None:
     labels = {"full": "full updates/s", "critic": "critic-only updates/s",
               "step": "learner steps/s (with sampling)", "grad": "  = critic grad steps/s"}
     for name, res in results.items():
-        base, precision, compiled = _parse(name)
+        base, precision, _ = _parse(name)
         title = {"hil": "ensemble 2 (HIL-SERL, ratio 2)", "serl": "ensemble 10, subsample 2 "
                  "(SERL, ratio 4)", "baseline": "baseline: plain two-critic SAC"}.get(base, base)
-        title += f", float32 matmul precision {precision}" + (", torch.compile" if compiled
-                                                                else "")
+        title += f" [{name}], float32 matmul precision {precision}"
+        if base != "baseline":
+            title += ", torch.compile" if res["compiled"][0] else ", eager"
         print(f"\n{title}")
         for key, rates in res.items():
+            if key == "compiled":
+                continue
             print(f"  {labels[key]:<34} {_fmt(rates)}")
     if args.json:
         with open(args.json, "w") as fh:

@@ -108,14 +108,18 @@ class SACConfig:
     """``torch.set_float32_matmul_precision`` applied when the agent is built (process-wide):
     ``"highest"`` keeps float32 matmuls exact; ``"high"`` allows TF32 on CUDA; ``"medium"``
     also allows bfloat16 internally — on CPUs with AMX (these Xeons) that makes the learner's
-    matmuls ~3–5× faster at ~0.2 % relative error per product. Weights, activations and Adam
-    stay float32."""
+    matmuls ~3–5× faster at ~0.2 % relative error per product (a full update gains less:
+    see the benchmark's ``@medium``). Weights, activations and Adam stay float32. Opt-in."""
 
-    compile: bool = False
-    """Run each update's forward and backward through ``torch.compile`` (inductor fuses the
-    LayerNorm/tanh chains; matmuls stay library calls). Costs ~10–60 s of compilation on first
-    use (cached on disk afterwards) and needs a C++ compiler on CPU; measured +20–30 % updates/s
-    on these 2-CPU machines."""
+    compile: bool = True
+    """Run each update's loss, forward and backward, through ``torch.compile`` (inductor fuses
+    the LayerNorm/tanh chains into a few C++ kernels; matmuls stay library calls). The first
+    update of each kind (full, critic-only) compiles, ~20–40 s cold on these 2-CPU machines and
+    a few seconds once inductor's on-disk cache is warm; agents with the same config and batch
+    size share the compiled code. Needs a C++ compiler on CPU (Triton on CUDA): if compiling
+    fails the agent warns and runs eagerly (same results). Checkpoints are the same either way.
+    Measured ~1.5× the eager updates/s on these machines (``python -m autoserl.learner.bench``).
+    Turn it off for short scripts and tests where the compile time dominates."""
 
     device: str = "auto"
     """``"auto"`` takes CUDA when present, else CPU; or any ``torch.device`` string."""

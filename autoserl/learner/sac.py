@@ -8,11 +8,15 @@ One **full update** computes, on one batch and the same parameters (as SERL does
 * actor loss ``mean(α·log π(ã|s) − mean_e Q_e(s, ã))``, ``ã ~ π(s)`` (critic weights held);
 * temperature loss ``α·(−mean log π(ã|s) − H_target)``;
 
-then one backward pass, one (fused) Adam step over all three parameter groups, and a fused soft
-update of the target critic (``torch._foreach_lerp_``). A **critic-only update** skips the
-actor and temperature. :meth:`SACAgent.train_step` does ``critic_actor_ratio − 1`` critic-only
-updates and one full one. With ``config.compile`` the loss computation (forward and backward)
-runs through ``torch.compile``; all randomness is drawn outside it from the agent's generator.
+then one backward pass, one fused Adam step over all three parameter groups (the
+``torch._fused_adam_`` kernel called directly, without ``Optimizer.step``'s per-parameter Python
+bookkeeping — the same arithmetic, the optimizer's own state), and a fused soft update of the
+target critic (``torch._foreach_lerp_``). A **critic-only update** skips the actor and
+temperature. :meth:`SACAgent.train_step` does ``critic_actor_ratio − 1`` critic-only updates and
+one full one. With ``config.compile`` the loss computation (forward and backward) runs through
+``torch.compile``; all randomness is drawn outside it from the agent's generator. If compiling
+fails (no C++ compiler, no Triton, an unsupported torch), the agent warns once and continues
+eagerly with the same numbers.
 
 Updates return their metrics as 0-d tensors, never calling ``.item()``: convert them only when
 logging (:func:`metrics_to_floats`, one host sync for all of them).
@@ -21,7 +25,11 @@ logging (:func:`metrics_to_floats`, one host sync for all of them).
 from __future__ import annotations
 
 import copy
+import json
+import logging
 import threading
+import types
+import warnings
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -34,6 +42,7 @@ from autoserl.learner.networks import EnsembleCritic, TanhGaussianActor, random_
 from autoserl.learner.spec import IMAGES, ObsSpec, flatten_obs, unflatten_obs
 
 CHECKPOINT_VERSION = 1
+log = logging.getLogger(__name__)
 
 
 def metrics_to_floats(metrics: Mapping[str, Tensor]) -> dict[str, float]:
@@ -68,6 +77,127 @@ def _adam(groups: list[dict[str, Any]], device: torch.device) -> torch.optim.Ada
         return torch.optim.Adam(groups, fused=True)
     except (RuntimeError, TypeError, ValueError):
         return torch.optim.Adam(groups, foreach=device.type == "cuda")
+
+
+def _fused_adam_step(optimizer: torch.optim.Optimizer) -> None:
+    """``optimizer.step()`` for a fused, plain Adam, with less host work: one
+    ``torch._fused_adam_`` call per parameter group on the optimizer's own state (parameters
+    without a gradient are skipped, as ``Adam.step`` skips them). The same kernel and arithmetic
+    as ``Adam(fused=True).step()``; it saves ~0.4 ms of Python per update on a 2-CPU machine.
+    Falls back to ``optimizer.step()`` for anything else (another optimizer or option, state not
+    created yet, step hooks)."""
+    defaults = optimizer.defaults
+    if (type(optimizer) is not torch.optim.Adam or not defaults.get("fused")
+            or optimizer._optimizer_step_pre_hooks or optimizer._optimizer_step_post_hooks
+            or not hasattr(torch, "_fused_adam_")):
+        optimizer.step()
+        return
+    work = []
+    state = optimizer.state
+    for group in optimizer.param_groups:
+        if (group["amsgrad"] or group["maximize"] or group["differentiable"]
+                or group["capturable"] or group.get("decoupled_weight_decay")):
+            optimizer.step()
+            return
+        params = [p for p in group["params"] if p.grad is not None]
+        if not params:
+            continue
+        states = [state.get(p) for p in params]
+        if not all(states):  # first step: let Adam create its state
+            optimizer.step()
+            return
+        work.append((group, params, states))
+    with torch.no_grad():
+        for group, params, states in work:
+            steps = [st["step"] for st in states]
+            torch._foreach_add_(steps, 1)
+            beta1, beta2 = group["betas"]
+            torch._fused_adam_(
+                params, [p.grad for p in params], [st["exp_avg"] for st in states],
+                [st["exp_avg_sq"] for st in states], [], steps, amsgrad=False, lr=group["lr"],
+                beta1=beta1, beta2=beta2, weight_decay=group["weight_decay"], eps=group["eps"],
+                maximize=False)
+
+
+def _compile_options(device: torch.device) -> dict[str, Any]:
+    """Inductor options for the update, on CPU:
+
+    * ``tanh`` as ``2 / (1 + exp(−2x)) − 1``: inductor's vectorised ``tanh`` (SLEEF) is ~4×
+      slower than that form on these Xeons, and the networks are chains of LayerNorm → tanh
+      (error ~1e-7 absolute);
+    * ``cpp_wrapper``: the compiled graph calls its ~30 kernels and matmuls from C++ instead of
+      a Python wrapper (~0.5–1 ms less host work per update; longer first compile)."""
+    if device.type != "cpu":
+        return {}
+    return {"cpp.use_decompose_tanh": True, "cpp_wrapper": True}
+
+
+_LOSS_CODE: dict[str, types.CodeType] = {}
+
+
+def _per_layout(method: Callable[..., Any], layout: str) -> Callable[..., Any]:
+    """``method`` bound to its own copy of the function's code object for each observation
+    layout and config. Dynamo caches compiled graphs per code object: agents of one layout share
+    theirs, and an agent of another layout compiles its own instead of recompiling the shared
+    one (torch 2.13's recompile-reason check then evaluates the old graph's guards on the new
+    inputs and raises ``KeyError`` for an observation key the new layout lacks)."""
+    func = method.__func__
+    code = _LOSS_CODE.setdefault(layout, func.__code__.replace())
+    own = types.FunctionType(code, func.__globals__, func.__name__, func.__defaults__,
+                             func.__closure__)
+    return types.MethodType(own, method.__self__)
+
+
+class _LossFn:
+    """The update's loss function, through ``torch.compile`` when asked, else eager.
+
+    Compilation happens on the first calls (forward, then backward); if it fails the same
+    inputs are recomputed eagerly — the loss is a pure function of them — and a warning says
+    so; from then on this agent runs eagerly. An error that eager mode raises too is the
+    caller's and propagates."""
+
+    def __init__(self, fn: Callable[..., Any], compile: bool, device: torch.device):
+        self.eager = fn
+        self.compiled: Callable[..., Any] | None = None
+        self.error: BaseException | None = None
+        if compile:
+            try:
+                self.compiled = torch.compile(fn, dynamic=False,
+                                              options=_compile_options(device))
+            except Exception as exc:  # torch.compile itself unavailable
+                self._give_up(exc)
+
+    @property
+    def is_compiled(self) -> bool:
+        return self.compiled is not None
+
+    def _give_up(self, exc: BaseException) -> None:
+        self.compiled, self.error = None, exc
+        msg = (f"torch.compile of the SAC update failed ({type(exc).__name__}: "
+               f"{str(exc).strip().splitlines()[0] if str(exc).strip() else ''}); "
+               "continuing eagerly (same results, slower)")
+        log.warning(msg)
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+
+    def backward(self, optimizer: torch.optim.Optimizer, *args: Any) -> dict[str, Tensor]:
+        """Loss of ``args``, its gradients in the parameters' ``.grad`` (zeroed first); returns
+        the metrics."""
+        if self.compiled is not None:
+            try:
+                loss, metrics = self.compiled(*args)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                return metrics
+            except Exception as exc:
+                optimizer.zero_grad(set_to_none=True)
+                loss, metrics = self.eager(*args)  # raises if the error is not the compiler's
+                self._give_up(exc)
+                loss.backward()
+                return metrics
+        loss, metrics = self.eager(*args)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        return metrics
 
 
 class SACAgent:
@@ -112,8 +242,14 @@ class SACAgent:
         self._target_params = list(self.target_critic.parameters())
         self.num_updates = 0
         """Gradient steps taken (critic-only and full)."""
-        self._loss_fn = torch.compile(self._losses, dynamic=False) if config.compile \
-            else self._losses
+        layout = json.dumps([obs_spec.to_dict(), self.action_dim, config.to_dict()],
+                            sort_keys=True, default=str)
+        self._loss_fn = _LossFn(_per_layout(self._losses, layout), config.compile, self.device)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether updates run through ``torch.compile`` (``config.compile`` and it worked)."""
+        return self._loss_fn.is_compiled
 
     # --- construction helpers ----------------------------------------------------------------
 
@@ -248,12 +384,10 @@ class SACAgent:
         n = batch.size
         next_noise = self._noise(n)
         noise = self._noise(n) if update_actor else next_noise
-        loss, metrics = self._loss_fn(obs, batch.actions, batch.rewards, next_obs,
-                                      batch.terminated, next_noise, noise,
-                                      self._target_members(), update_actor)
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        self.optimizer.step()
+        metrics = self._loss_fn.backward(
+            self.optimizer, obs, batch.actions, batch.rewards, next_obs, batch.terminated,
+            next_noise, noise, self._target_members(), update_actor)
+        _fused_adam_step(self.optimizer)
         with torch.no_grad():
             torch._foreach_lerp_(self._target_params, self._critic_params, self.config.tau)
         self.num_updates += 1
@@ -341,6 +475,12 @@ class Policy:
             for mine, theirs in zip(self.actor.state_dict().values(),
                                     agent.actor.state_dict().values()):
                 mine.copy_(theirs)
+
+    @torch.no_grad()
+    def load_actor_state(self, state: Mapping[str, Tensor]) -> None:
+        """Load actor weights sent from elsewhere (e.g. a learner process on Ray)."""
+        with self._lock:
+            self.actor.load_state_dict(state)
 
     @torch.no_grad()
     def act(self, obs: Mapping[str, Any], deterministic: bool = False) -> np.ndarray:

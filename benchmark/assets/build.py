@@ -102,6 +102,32 @@ def _quality(s: AssetSpec, mesh: trimesh.Trimesh, parts: list[Part], geometry: d
     return quality
 
 
+def _free_space_quality(s: AssetSpec, mesh: trimesh.Trimesh, parts: list[Part],
+                        geometry: dict) -> dict:
+    """Measures of a fixture without insertion openings (the hook, the cabinet): how well the
+    parts cover the material, and that they leave the regions the task needs free
+    (``geometry["free_boxes"]``: above the hook's seat, under its bar; the drawer's cavity).
+    Raises if a part fills more than ``max_overlap_m3`` of them."""
+    vertices = [v for v, _ in parts]
+    covered, excess = measure.coverage(mesh, vertices)
+    boxes = [np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+             * np.asarray(b["size"]) + np.asarray(b["center"]) for b in geometry["free_boxes"]]
+    filled = float(sum(measure.overlap_volumes(vertices, [b], [0, 0, 0, 0, 0, 0, 1.0]).sum()
+                       for b in boxes))
+    quality = {
+        "n_parts": len(parts),
+        "material_covered": round(covered, 5),
+        "excess_volume_mm3": round(excess * 1e9, 3),
+        "free_region_filled_mm3": round(filled * 1e9, 4),
+    }
+    if filled > s.max_overlap_m3 * 1000:  # 1 mm³
+        raise AssetBuildError(
+            f"{s.name}: the convex parts fill {filled * 1e9:.3f} mm³ of the regions the task needs "
+            f"free. Lower the CoACD threshold ({s.coacd.threshold if s.coacd else None}) in "
+            f"benchmark/assets/specs.py.")
+    return quality
+
+
 def _mass_properties(mesh: trimesh.Trimesh, density: float) -> dict[str, Any]:
     m = mesh.copy()
     m.density = density
@@ -194,7 +220,10 @@ def build_asset(name: str, root: Path | None = None) -> BuildResult:
         quality: dict[str, Any] = {"n_parts": len(parts)}
     else:
         parts = decompose(s, shape.mesh)
-        quality = _quality(s, shape.mesh, parts, shape.geometry)
+        if "free_boxes" in shape.geometry:
+            quality = _free_space_quality(s, shape.mesh, parts, shape.geometry)
+        else:
+            quality = _quality(s, shape.mesh, parts, shape.geometry)
     mass = _mass_properties(shape.mesh, s.params.density)
 
     root.mkdir(parents=True, exist_ok=True)
@@ -240,7 +269,7 @@ def _write(
         "role": s.role,
         "mate": s.mate if s.role == "fixture" else _mate_of(name),
         "units": "m",
-        "frame": _FRAMES[s.role],
+        "frame": _FRAMES.get(shape.geometry.get("kind", s.role), _FRAMES.get(s.role)),
         "params": s.params_dict(),
         "decomposition": s.decomposition_dict(),
         "tools": _tool_versions(),
@@ -261,6 +290,13 @@ def _mate_of(held: str) -> str | None:
 
 
 _FRAMES = {
+    "hook": "origin where the bar leaves the wall plate, on the bar's top face; -x along the bar "
+    "toward its free end and the upturned tip; +z up (see benchmark/assets/ur5_shapes.py)",
+    "apertured": "origin at the grasp point; a flat body in the y-z plane, thin along x, the "
+    "aperture's axis; +z up at the nominal grasp (see benchmark/assets/ur5_shapes.py)",
+    "hook_tool": "origin at the grasp point; a shaft along -z with a foot along -y at its bottom",
+    "cabinet": "origin at the centre of the open top face; +z up, the drawer slides out along +z",
+    "drawer": "origin at the centre of the front plate's outer face; +z out of the cabinet",
     "held": "origin at the centre of the body's bottom face; +z from the tips into the body; the "
     "inserting part extends along -z to z = -insert_length",
     "fixture": "origin at the centre of the entry face; +z is its outward normal; material below "

@@ -28,6 +28,7 @@ __all__ = [
     "FixtureGeometry",
     "HeldGeometry",
     "Hole",
+    "ShapeGeometry",
     "Insert",
     "check_assets",
     "inserted_pose",
@@ -103,6 +104,21 @@ class HeldGeometry:
 
 
 @dataclass(frozen=True)
+class ShapeGeometry:
+    """Key geometry of the UR5 tasks' assets (:mod:`benchmark.assets.ur5_shapes`): a ``kind``
+    (``hook``, ``apertured``, ``hook_tool``, ``cabinet``, ``drawer``) and its values by name."""
+
+    kind: str
+    values: dict[str, Any]
+
+    def __getitem__(self, key: str) -> Any:
+        return self.values[key]
+
+    def array(self, key: str) -> np.ndarray:
+        return _ro(self.values[key])
+
+
+@dataclass(frozen=True)
 class Asset:
     """A built asset, read from ``assets/<name>/``.
 
@@ -119,7 +135,7 @@ class Asset:
     urdf: Path
     source_mesh: Path
     parts: tuple[ConvexPart, ...]
-    geometry: FixtureGeometry | HeldGeometry
+    geometry: FixtureGeometry | HeldGeometry | ShapeGeometry
     params: dict[str, Any]
     mass: float
     center_of_mass: np.ndarray
@@ -273,7 +289,12 @@ def _load(name: str, root: Path, verify: bool) -> Asset:
         v, f = files.read_obj(directory / filename)
         parts.append(ConvexPart(directory / filename, _ro(v), _ro(f, np.int64)))
     g = manifest["geometry"]
-    geometry = _fixture_geometry(g) if manifest["role"] == "fixture" else _held_geometry(g)
+    if "kind" in g:
+        geometry: FixtureGeometry | HeldGeometry | ShapeGeometry = ShapeGeometry(g["kind"], g)
+    elif manifest["role"] == "fixture":
+        geometry = _fixture_geometry(g)
+    else:
+        geometry = _held_geometry(g)
     mp = manifest["mass_properties"]
     return Asset(
         name=name,
@@ -292,7 +313,7 @@ def _load(name: str, root: Path, verify: bool) -> Asset:
 
 
 def load_task_assets(task: str, root: Path | None = None) -> tuple[Asset, Asset]:
-    """``(held, fixture)`` for ``plug_insertion`` or ``usb_insertion``."""
+    """``(held, fixture)`` of a task (:data:`benchmark.assets.specs.TASK_ASSETS`)."""
     try:
         held, fixture = TASK_ASSETS[task]
     except KeyError:

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any, Callable
 
-from benchmark.assets import shapes
+from benchmark.assets import shapes, ur5_shapes
 
 __all__ = ["ASSET_NAMES", "SPECS", "TASK_ASSETS", "AssetSpec", "CoacdParams", "spec"]
 
@@ -44,7 +44,7 @@ class AssetSpec:
     """One asset: its generator and parameters, and ``coacd=None`` for an exact union of boxes."""
 
     name: str
-    role: str  # "held" | "fixture"
+    role: str  # "held" | "fixture" | "part" (a moving part of a fixture, e.g. the drawer)
     make: Callable[[Any], shapes.Shape]
     params: Any
     coacd: CoacdParams | None = None
@@ -73,6 +73,13 @@ def _jsonable(value: Any) -> Any:
 
 _PLUG = shapes.PlugParams()
 _USB_PLUG = shapes.UsbPlugParams()
+# The correction-tape dispenser: 16 mm thick, a 16 × 30 mm hole (the hook's bar and tip column
+# are 8 × 20 mm: 4–5 mm to spare); the spoon: a 4 mm handle with a 12 × 24 mm slot (2 mm to spare
+# all round: the hole that misses the tip) under a 45 × 50 mm bowl.
+_TAPE = ur5_shapes.PlateParams(size=(0.016, 0.05, 0.13), top=0.025, hole_size=(0.016, 0.030),
+                               hole_top=-0.070, head=(0.07, 0.06))
+_SPOON = ur5_shapes.PlateParams(size=(0.004, 0.022, 0.13), top=0.03, hole_size=(0.012, 0.024),
+                                hole_top=-0.075, head=(0.045, 0.05))
 
 SPECS: dict[str, AssetSpec] = {
     s.name: s
@@ -95,6 +102,16 @@ SPECS: dict[str, AssetSpec] = {
             coacd=CoacdParams(threshold=0.01),
             mate="usb_plug",
         ),
+        # --- the UR5 tasks (benchmark/assets/ur5_shapes.py) ---
+        AssetSpec("hook", "fixture", ur5_shapes.hook_shape, ur5_shapes.HookParams(),
+                  coacd=CoacdParams(threshold=0.01)),
+        AssetSpec("tape", "held", ur5_shapes.plate_shape, _TAPE),
+        AssetSpec("spoon", "held", ur5_shapes.plate_shape, _SPOON),
+        AssetSpec("hanger", "held", ur5_shapes.hanger_shape, ur5_shapes.HangerParams()),
+        AssetSpec("hook_tool", "held", ur5_shapes.hook_tool_shape, ur5_shapes.HookToolParams()),
+        AssetSpec("cabinet", "fixture", ur5_shapes.cabinet_shape, ur5_shapes.CabinetParams(),
+                  coacd=CoacdParams(threshold=0.03)),
+        AssetSpec("drawer", "part", ur5_shapes.drawer_shape, ur5_shapes.DrawerParams()),
     ]
 }
 
@@ -104,6 +121,10 @@ ASSET_NAMES: tuple[str, ...] = tuple(SPECS)
 TASK_ASSETS: dict[str, tuple[str, str]] = {
     "plug_insertion": ("plug", "socket"),
     "usb_insertion": ("usb_plug", "usb_port"),
+    "tape_hanging": ("tape", "hook"),
+    "spoon_hanging": ("spoon", "hook"),
+    "hanger_hanging": ("hanger", "hook"),
+    "drawer_opening": ("hook_tool", "cabinet"),
 }
 
 

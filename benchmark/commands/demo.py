@@ -4,7 +4,7 @@
 and writes the demo (default: the shipped file ``benchmark/demos/data/TASK.npz``). ``replay``
 re-executes a demo's actions from its seed and reports whether it still succeeds and how far it
 strays from the recording. ``show`` prints the demo's length, its recover points and the contact
-force and insertion depth along it.
+force and the task's progress (insertion depth, threading depth, drawer opening) along it.
 """
 
 from __future__ import annotations
@@ -87,7 +87,7 @@ def run_replay(args: argparse.Namespace) -> int:
     drift = float(np.max(np.linalg.norm(rec.tcp_poses[:n, :3] - demo.tcp_poses[:n, :3], axis=1)))
     status = "succeeded" if rec.success else "FAILED"
     print(f"{args.task}: replay {status} after {rec.steps} of {len(demo)} steps; largest distance "
-          f"from the recorded poses {drift * 1e3:.2f} mm; final depth "
+          f"from the recorded poses {drift * 1e3:.2f} mm; final progress "
           f"{rec.depth[-1] * 1e3:.1f} mm; deepest penetration {rec.penetration.max() * 1e3:.2f} mm")
     return 0 if rec.success else 1
 
@@ -96,7 +96,7 @@ def run_show(args: argparse.Namespace) -> int:
     _check_task(args.task)
     demo = _load(args.task, args.demo)
     meta = demo.metadata
-    depth = meta.get("insertion_depth")
+    depth = meta.get("progress", meta.get("insertion_depth"))
     force = meta.get("contact_force")
     if depth is None or force is None:
         from benchmark.demos.record import replay_demo
@@ -106,7 +106,7 @@ def run_show(args: argparse.Namespace) -> int:
     print(f"{args.task}: {len(demo)} steps, recover points rp0={demo.rp0} rp1={demo.rp1} "
           f"(window length {demo.rp1 - demo.rp0}), action scale {demo.action_scale}, "
           f"seed {meta.get('seed')}, recorder: {meta.get('recorder')}")
-    print(f"{'step':>4}  {'x mm':>7} {'y mm':>7} {'z mm':>7}  {'depth mm':>8}  "
+    print(f"{'step':>4}  {'x mm':>7} {'y mm':>7} {'z mm':>7}  {'prog. mm':>8}  "
           f"{'force N':>7}  mark")
     final = demo.tcp_poses[-1, :3]
     for i in range(len(demo)):
@@ -117,6 +117,6 @@ def run_show(args: argparse.Namespace) -> int:
         bar = "#" * min(int(round(force[i])), 40)
         print(f"{i:>4}  {rel[0]:7.2f} {rel[1]:7.2f} {rel[2]:7.2f}  {depth[i] * 1e3:8.2f}  "
               f"{force[i]:7.2f}  {mark}{' ' if mark and bar else ''}{bar}")
-    print(f"after the last action: depth {depth[len(demo)] * 1e3:.2f} mm, force "
+    print(f"after the last action: progress {depth[len(demo)] * 1e3:.2f} mm, force "
           f"{force[len(demo)]:.2f} N (poses relative to the demo's last pose)")
     return 0

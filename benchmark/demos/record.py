@@ -1,8 +1,11 @@
 """Record, replay and inspect the tasks' demonstrations.
 
 ``record_demo`` runs the scripted :class:`~benchmark.demos.expert.HumanLikeExpert` on the task's
-contract env (sensor noise and reset jitter on, fixed seed), replays the recorded actions to find
-the recover points from the wrench and the insertion depth, and returns the
+contract env (sensor noise and reset jitter on, fixed seed) with the task's plan
+(``task_cls.expert_legs()`` where the task has one, else the insertion plan), replays the recorded
+actions to find the recover points from the wrench and the task's progress (``info["progress"]``:
+the insertion depth, the threading depth of a hanging task, the drawer's opening) with the task's
+rules (``task_cls.recover_point_rules()``, else the defaults), and returns the
 :class:`~autoserl.demo.Demonstration` (observations included). ``replay_demo`` re-executes a
 demo's actions from its seed — deterministic, so it reproduces the recording exactly — and returns
 what happened at each step.
@@ -22,7 +25,8 @@ from benchmark.demos.recover_points import RecoverPointRules, find_recover_point
 __all__ = ["DEFAULT_SEEDS", "Replay", "record_demo", "replay_demo", "stack_observations"]
 
 # The seed each shipped demo was recorded with (reset jitter, noise and tremor).
-DEFAULT_SEEDS: dict[str, int] = {"plug_insertion": 7, "usb_insertion": 11}
+DEFAULT_SEEDS: dict[str, int] = {"plug_insertion": 7, "usb_insertion": 11, "tape_hanging": 3,
+                                  "hanger_hanging": 5, "spoon_hanging": 2, "drawer_opening": 1}
 
 
 @dataclass
@@ -32,7 +36,7 @@ class Replay:
 
     tcp_poses: np.ndarray  # (N + 1, 7) observed
     true_poses: np.ndarray  # (N + 1, 7) noise-free
-    depth: np.ndarray  # (N + 1,) m
+    depth: np.ndarray  # (N + 1,) m, the task's progress (insertion depth for the insertion tasks)
     force: np.ndarray  # (N + 1,) N, true contact force magnitude
     speed: np.ndarray  # (N + 1,) m/s, true TCP speed
     penetration: np.ndarray  # (N + 1,) m
@@ -60,7 +64,7 @@ def _run(env, actions_or_expert, seed: int, keep_observations: bool) -> tuple[Re
     def note(obs, info):
         rec.tcp_poses.append(obs["state"]["tcp_pose"].copy())
         rec.true_poses.append(env.unwrapped.tcp_pose.copy())
-        rec.depth.append(info["insertion_depth"])
+        rec.depth.append(info["progress"])
         rec.force.append(info["contact_force"])
         rec.speed.append(float(np.linalg.norm(env.unwrapped.task.tcp_velocity()[:3])))
         rec.penetration.append(info["penetration"])
@@ -105,17 +109,21 @@ def record_demo(task: str, seed: int | None = None, obs_mode: str = "state",
     from benchmark.envs import make_env
 
     seed = DEFAULT_SEEDS.get(task, 0) if seed is None else int(seed)
-    rules = rules or RecoverPointRules()
     env_options.setdefault("deterministic_resets", True)
     env = make_env(task, obs_mode=obs_mode, **env_options)
     try:
         task_env = env.unwrapped
-        expert = HumanLikeExpert(task_env.inserted_pose, task_env.task_cls.action_scale,
-                                 seed=seed)
+        task_cls = task_env.task_cls
+        if rules is None:
+            rules = (task_cls.recover_point_rules() if hasattr(task_cls, "recover_point_rules")
+                     else RecoverPointRules())
+        legs = {"legs": task_cls.expert_legs()} if hasattr(task_cls, "expert_legs") else {}
+        expert = HumanLikeExpert(task_env.inserted_pose, task_cls.action_scale, seed=seed,
+                                 **legs)
         rec, actions = _run(env, expert, seed, keep_observations=True)
         if not rec.success:
-            raise RuntimeError(f"{task}: the scripted expert did not insert the object "
-                               f"(depth {rec.depth[-1] * 1e3:.1f} mm after {rec.steps} steps)")
+            raise RuntimeError(f"{task}: the scripted expert did not succeed "
+                               f"(progress {rec.depth[-1] * 1e3:.1f} mm after {rec.steps} steps)")
         again, _ = _run(env, actions, seed, keep_observations=False)
         if not (again.success and np.allclose(again.true_poses, rec.true_poses, atol=1e-9)):
             raise RuntimeError(f"{task}: replaying the recorded actions did not reproduce the "
@@ -130,14 +138,17 @@ def record_demo(task: str, seed: int | None = None, obs_mode: str = "state",
         observations=stack_observations(rec.observations),
         rewards=np.asarray(rec.rewards, dtype=np.float32),
         metadata={
-            "task": task, "robot": "franka_panda", "recorder": "scripted human-like expert",
+            "task": task, "robot": task_cls.robot_name, "recorder": "scripted human-like expert",
             "seed": seed, "obs_mode": obs_mode,
             "env_options": {k: v for k, v in env_options.items()
                             if isinstance(v, (bool, int, float, str))},
             "physics_hz": task_env.task.sim_freq, "control_hz": task_env.task.control_freq,
             "recover_point_rules": asdict(rules),
-            "insertion_depth": rec.depth[: n + 1].round(6).tolist(),
+            "progress": rec.depth[: n + 1].round(6).tolist(),
             "contact_force": rec.force[: n + 1].round(4).tolist(),
+            # the insertion tasks' progress is the insertion depth (the name their readers use)
+            **({"insertion_depth": rec.depth[: n + 1].round(6).tolist()}
+               if hasattr(task_cls, "insertion_state") else {}),
         },
     )
 

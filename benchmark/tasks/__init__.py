@@ -13,6 +13,10 @@ __all__ = ["TASK_CLASSES", "task_class"]
 TASK_CLASSES: dict[str, str] = {
     "plug_insertion": "benchmark.tasks.plug_insertion:PlugInsertionTask",
     "usb_insertion": "benchmark.tasks.usb_insertion:UsbInsertionTask",
+    "tape_hanging": "benchmark.tasks.tape_hanging:TapeHangingTask",
+    "hanger_hanging": "benchmark.tasks.hanger_hanging:HangerHangingTask",
+    "spoon_hanging": "benchmark.tasks.spoon_hanging:SpoonHangingTask",
+    "drawer_opening": "benchmark.tasks.drawer_opening:DrawerOpeningTask",
 }
 
 

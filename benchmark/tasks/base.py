@@ -1,9 +1,14 @@
-"""What the two Franka insertion tasks share: the ManiSkill task class they both subclass.
+"""The ManiSkill task classes the benchmark's tasks subclass.
 
-A task file only sets the class constants (which assets, where the TCP holds the object, the
-docstring); everything else is here, once: the scene (a table and the fixture built from its
-CoACD convex parts), the agent (:mod:`benchmark.tasks.franka`), the episode initialisation, the
-success evaluation, the contact wrench and the wrist cameras.
+:class:`HoldingTask` is what every task shares, whichever robot holds the object: the safety box,
+the reset by IK with the arm's repeatability, the contact wrench and penetration, the numpy
+readings. :class:`InsertionTask` is what the two Franka insertion tasks share; the UR5 tasks'
+base is :class:`benchmark.tasks.ur5_base.UR5Task`.
+
+An insertion task file only sets the class constants (which assets, where the TCP holds the
+object, the docstring); everything else is here, once: the scene (a table and the fixture built
+from its CoACD convex parts), the agent (:mod:`benchmark.tasks.franka`), the episode
+initialisation, the success evaluation, the contact wrench and the wrist cameras.
 
 Frames: the robot's base is the world origin (identity), so "base frame" and "world frame" are
 the same. Poses are xyz + quaternion **xyzw** (DESIGN.md); SAPIEN's wxyz appears only inside
@@ -58,7 +63,7 @@ from benchmark.tasks.franka import (
     sapien_to_pose,
 )
 
-__all__ = ["DOWN", "InsertionTask", "sample_jitter"]
+__all__ = ["DOWN", "HoldingTask", "InsertionTask", "jittered", "sample_jitter"]
 
 _ASSETS: dict[str, tuple[Asset, Asset]] = {}
 
@@ -80,7 +85,223 @@ def jittered(pose: np.ndarray, dt: np.ndarray, drot: np.ndarray) -> np.ndarray:
     return np.concatenate([pose[:3] + dt, quat])
 
 
-class InsertionTask(BaseEnv):
+class HoldingTask(BaseEnv):
+    """What every task of the benchmark shares, whichever robot holds the object: ManiSkill
+    setup (CPU physics, sparse reward, the agent class per task), the safety box from the reset
+    pose and the paper's ranges, the reset by IK (pinocchio) with the arm's repeatability, the
+    contact wrench and penetration read after every control step, and the numpy readings
+    (:meth:`tcp_pose`, :meth:`tcp_velocity`, :meth:`held_pose`, :attr:`wrench`,
+    :attr:`penetration`).
+
+    A subclass supplies: :meth:`reset_tcp_pose`, :meth:`_make_agent_class`, ``_load_scene``,
+    :meth:`_evaluate_now` (the value :attr:`evaluation` holds), :meth:`evaluation_info`,
+    :meth:`end_effector_reading`, ``tcp_link_name`` / ``arm_dof`` and :meth:`_hand_qpos`.
+    """
+
+    SUPPORTED_ROBOTS = None
+    SUPPORTED_OBS_MODES = ("none", "state_dict", "state", "sensor_data", "any_textures")
+    SUPPORTED_REWARD_MODES = ("sparse", "none")
+
+    task_name: ClassVar[str] = ""
+    robot_name: ClassVar[str] = ""
+    tcp_link_name: ClassVar[str] = ""
+    arm_dof: ClassVar[int] = 0
+    end_effector_key: ClassVar[tuple[str, int]] = ("gripper", 1)  # observation key, size
+    translation_low: ClassVar[tuple[float, float, float]] = (-0.03, -0.03, -0.16)
+    translation_high: ClassVar[tuple[float, float, float]] = (0.03, 0.03, 0.01)
+    rotation_range: ClassVar[float] = 0.01  # rad, per axis (paper Table A.3)
+    action_scale: ClassVar[tuple[float, float]] = (0.01, 0.06)
+    repeatability: ClassVar[tuple[float, float]] = (0.002, np.deg2rad(0.5))  # reset jitter
+    sim_freq: ClassVar[int] = 250
+    control_freq: ClassVar[int] = 10
+    camera_size: ClassVar[int] = 128
+
+    def __init__(self, *args, camera_size: int | None = None, **kwargs):
+        if camera_size is not None:
+            self.camera_size = int(camera_size)
+        kwargs.setdefault("sim_backend", "physx_cpu")
+        kwargs.setdefault("control_mode", "pd_ee_impedance")
+        kwargs.setdefault("reward_mode", "sparse")
+        kwargs.pop("robot_uids", None)
+        self._wrench = np.zeros(6)
+        self._penetration = 0.0
+        self._ik_seed: np.ndarray | None = None
+        super().__init__(*args, robot_uids=self.agent_class(), **kwargs)
+
+    @classmethod
+    def assets(cls) -> tuple[Asset, Asset]:
+        """``(held, fixture)`` from ``assets/`` (checked against their manifest once)."""
+        found = _ASSETS.get(cls.task_name)
+        if found is None:
+            found = _ASSETS[cls.task_name] = load_task_assets(cls.task_name)
+        return found
+
+    @classmethod
+    def reset_tcp_pose(cls) -> np.ndarray:
+        raise NotImplementedError
+
+    @classmethod
+    def safety_box(cls) -> SafetyBox:
+        """Reset pose plus the paper's ranges (Tables A.2, A.3): every target is clipped to it."""
+        return SafetyBox.symmetric_rotation(
+            cls.reset_tcp_pose(), cls.translation_low, cls.translation_high, cls.rotation_range)
+
+    @classmethod
+    def agent_class(cls):
+        """The task's agent class (made once per task class)."""
+        cache = cls.__dict__.get("_agent_cls")
+        if cache is None:
+            cache = cls._make_agent_class()
+            cls._agent_cls = cache
+        return cache
+
+    @classmethod
+    def _make_agent_class(cls):
+        raise NotImplementedError
+
+    # --- ManiSkill hooks ----------------------------------------------------------------------
+
+    @property
+    def _default_sim_config(self):
+        return SimConfig(
+            sim_freq=self.sim_freq, control_freq=self.control_freq,
+            scene_config=SceneConfig(contact_offset=0.002, solver_position_iterations=15,
+                                     solver_velocity_iterations=1))
+
+    def _load_agent(self, options: dict):
+        super()._load_agent(options, sapien.Pose())
+
+    def _after_reconfigure(self, options):
+        super()._after_reconfigure(options)
+        robot = self.agent.robot._objs[0]
+        self._robot_entities = {link.entity for link in robot.links}
+        self._tcp_component = self.agent.controller._tcp
+        self._held_component = self.agent.held_link._objs[0]
+        self._pinocchio = robot.create_pinocchio_model()
+        names = [link.name for link in robot.links]
+        self._tcp_index = next(i for i, n in enumerate(names) if n.endswith(self.tcp_link_name))
+        self._arm_mask = np.array([1] * self.arm_dof + [0] * (robot.dof - self.arm_dof),
+                                  dtype=np.int32)
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        start = options.get("tcp_start")
+        if start is None:
+            dt, drot = sample_jitter(self._batched_episode_rng[0], *self.repeatability)
+            start = jittered(self.reset_tcp_pose(), dt, drot)
+        qpos = self.solve_ik(np.asarray(start, dtype=np.float64))
+        self.agent.robot.set_qpos(torch.as_tensor(qpos[None], dtype=torch.float32))
+        self.agent.robot.set_qvel(torch.zeros((1, len(qpos))))
+        self._wrench = np.zeros(6)
+        self._penetration = 0.0
+        self._evaluation = self._evaluate_now()
+
+    def solve_ik(self, tcp_pose: np.ndarray) -> np.ndarray:
+        """Joint positions (arm + hand or fingers) that put the TCP at ``tcp_pose``."""
+        if self._ik_seed is None:
+            seed = np.zeros(self.agent.robot._objs[0].dof)
+            seed[:self.arm_dof] = self.rest_arm_qpos()
+            self._ik_seed = self._solve_ik(self.reset_tcp_pose(), seed)
+        return self._solve_ik(tcp_pose, self._ik_seed)
+
+    def rest_arm_qpos(self) -> np.ndarray:
+        """The arm's joints at rest: the seed of the first IK solve."""
+        return np.asarray(self.agent.keyframes["rest"].qpos[:self.arm_dof], dtype=np.float64)
+
+    def _solve_ik(self, tcp_pose: np.ndarray, seed: np.ndarray) -> np.ndarray:
+        qpos, ok, err = self._pinocchio.compute_inverse_kinematics(
+            self._tcp_index, pose_to_sapien(tcp_pose), initial_qpos=seed,
+            active_qmask=self._arm_mask, max_iterations=200)
+        if not ok:
+            raise RuntimeError(f"{self.task_name}: no arm configuration reaches the TCP pose "
+                               f"{np.round(tcp_pose, 4).tolist()} (IK error {err})")
+        return self._hand_qpos(np.asarray(qpos, dtype=np.float64))
+
+    def _hand_qpos(self, qpos: np.ndarray) -> np.ndarray:
+        """``qpos`` with the gripper's or hand's joints at their holding pose."""
+        raise NotImplementedError
+
+    def _after_control_step(self):
+        self._wrench, self._penetration = self._contact_wrench()
+        self._evaluation = self._evaluate_now()
+
+    def _evaluate_now(self):
+        raise NotImplementedError
+
+    @property
+    def evaluation(self):
+        """The task's evaluation at the end of the last control step (or reset)."""
+        return self._evaluation
+
+    def evaluation_info(self) -> dict[str, Any]:
+        """``info`` entries of the contract env from :attr:`evaluation`: ``success``, the task's
+        own measures, and ``progress`` (m; negative before engagement, growing toward the goal:
+        what the recover points are found from)."""
+        raise NotImplementedError
+
+    def end_effector_reading(self) -> np.ndarray:
+        """The observation's ``gripper (1)`` or ``hand (6)``."""
+        raise NotImplementedError
+
+    def compute_sparse_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        return info["success"].float()
+
+    def _get_obs_extra(self, info: dict) -> dict:
+        return {
+            "tcp_pose": torch.as_tensor(self.tcp_pose()[None], dtype=torch.float32),
+            "tcp_wrench": torch.as_tensor(self._wrench[None], dtype=torch.float32),
+        }
+
+    # --- readings (numpy, unbatched) ----------------------------------------------------------
+
+    def tcp_pose(self) -> np.ndarray:
+        """True TCP pose, base frame, xyz + xyzw."""
+        return sapien_to_pose(self._tcp_component.entity_pose)
+
+    def tcp_velocity(self) -> np.ndarray:
+        """TCP twist in the base frame: linear (m/s) then angular (rad/s)."""
+        c = self._tcp_component
+        return np.concatenate([c.linear_velocity, c.angular_velocity]).astype(np.float64)
+
+    def held_pose(self) -> np.ndarray:
+        """The held object's frame in the base frame."""
+        return sapien_to_pose(self._held_component.entity_pose)
+
+    @property
+    def wrench(self) -> np.ndarray:
+        """External wrench on the hand, fingers and held object from contacts at the end of the
+        last control step, reduced to the TCP: force (N) then torque (N·m), base frame."""
+        return self._wrench.copy()
+
+    @property
+    def penetration(self) -> float:
+        """Deepest interpenetration (m, >= 0) between the robot and the fixture or table at the
+        end of the last control step."""
+        return self._penetration
+
+    def _contact_wrench(self) -> tuple[np.ndarray, float]:
+        impulses, positions, signs = [], [], []
+        deepest = 0.0
+        robot = self._robot_entities
+        for contact in self.scene.px.get_contacts():
+            in0 = contact.bodies[0].entity in robot
+            if in0 == (contact.bodies[1].entity in robot):
+                continue  # robot-robot or scene-scene
+            sign = 1.0 if in0 else -1.0  # impulses act on bodies[0]
+            for point in contact.points:
+                impulses.append(point.impulse)
+                positions.append(point.position)
+                signs.append(sign)
+                deepest = max(deepest, -float(point.separation))
+        if not impulses:
+            return np.zeros(6), 0.0
+        f = np.asarray(impulses, dtype=np.float64) * (
+            np.asarray(signs)[:, None] / self.scene.px.timestep)
+        r = np.asarray(positions, dtype=np.float64) - self._tcp_component.entity_pose.p
+        torque = np.cross(r, f).sum(axis=0)
+        return np.concatenate([f.sum(axis=0), torque]), deepest
+
+
+class InsertionTask(HoldingTask):
     """Base of the Franka insertion tasks (see ``plug_insertion.py`` / ``usb_insertion.py``).
 
     ManiSkill-style: build it directly or through ``gym.make`` with the registered id; the
@@ -96,52 +317,22 @@ class InsertionTask(BaseEnv):
     :attr:`penetration`, :meth:`insertion_state`, :meth:`held_pose`.
     """
 
-    SUPPORTED_ROBOTS = None
-    SUPPORTED_OBS_MODES = ("none", "state_dict", "state", "sensor_data", "any_textures")
-    SUPPORTED_REWARD_MODES = ("sparse", "none")
-
     # --- task constants (a task file overrides the first block) ----------------------------
-    task_name: ClassVar[str] = ""
+    robot_name: ClassVar[str] = "franka_panda"
+    tcp_link_name: ClassVar[str] = "panda_hand_tcp"
+    arm_dof: ClassVar[int] = 7
     grasp_height: ClassVar[float] = 0.0  # TCP above the held object's origin, along its +z (m)
     fixture_xy: ClassVar[tuple[float, float]] = (0.5, 0.0)
     table_top: ClassVar[float] = 0.10  # m; the fixture stands on it
     start_height: ClassVar[float] = 0.15  # reset TCP above the inserted TCP pose (m)
-    translation_low: ClassVar[tuple[float, float, float]] = (-0.03, -0.03, -0.16)
-    translation_high: ClassVar[tuple[float, float, float]] = (0.03, 0.03, 0.01)
-    rotation_range: ClassVar[float] = 0.01  # rad, per axis (paper Table A.3)
-    action_scale: ClassVar[tuple[float, float]] = (0.01, 0.06)
     seat_tolerance: ClassVar[float] = 0.001  # success: at most this far from fully seated (m)
     lateral_tolerance: ClassVar[float] = 0.001  # success: tip within this of the insertion line
     engage_depth: ClassVar[float] = 0.003  # inserts this deep are engaged in the openings (m)
-    repeatability: ClassVar[tuple[float, float]] = (0.002, np.deg2rad(0.5))  # reset jitter
-    sim_freq: ClassVar[int] = 250
-    control_freq: ClassVar[int] = 10
-    camera_size: ClassVar[int] = 128
     fixture_friction: ClassVar[float] = 0.3
     fixture_color: ClassVar[tuple[float, float, float, float]] = (0.95, 0.95, 0.92, 1.0)
     held_color: ClassVar[tuple[float, float, float, float]] = (0.15, 0.15, 0.15, 1.0)
 
-    def __init__(self, *args, camera_size: int | None = None, **kwargs):
-        if camera_size is not None:
-            self.camera_size = int(camera_size)
-        kwargs.setdefault("sim_backend", "physx_cpu")
-        kwargs.setdefault("control_mode", "pd_ee_impedance")
-        kwargs.setdefault("reward_mode", "sparse")
-        kwargs.pop("robot_uids", None)
-        self._wrench = np.zeros(6)
-        self._penetration = 0.0
-        self._ik_seed: np.ndarray | None = None
-        super().__init__(*args, robot_uids=self.agent_class(), **kwargs)
-
     # --- geometry (no simulator needed) -----------------------------------------------------
-
-    @classmethod
-    def assets(cls) -> tuple[Asset, Asset]:
-        """``(held, fixture)`` from ``assets/`` (checked against their manifest once)."""
-        found = _ASSETS.get(cls.task_name)
-        if found is None:
-            found = _ASSETS[cls.task_name] = load_task_assets(cls.task_name)
-        return found
 
     @classmethod
     def fixture_pose(cls) -> np.ndarray:
@@ -171,12 +362,6 @@ class InsertionTask(BaseEnv):
         return pose
 
     @classmethod
-    def safety_box(cls) -> SafetyBox:
-        """Reset pose plus the paper's ranges (Tables A.2, A.3): every target is clipped to it."""
-        return SafetyBox.symmetric_rotation(
-            cls.reset_tcp_pose(), cls.translation_low, cls.translation_high, cls.rotation_range)
-
-    @classmethod
     def held_object(cls) -> HeldObject:
         held, _ = cls.assets()
         inertia = np.asarray(held.inertia, dtype=np.float64)
@@ -190,13 +375,9 @@ class InsertionTask(BaseEnv):
             color=cls.held_color)
 
     @classmethod
-    def agent_class(cls) -> type[HoldingPanda]:
-        cache = cls.__dict__.get("_agent_cls")
-        if cache is None:
-            cache = holding_panda(f"{cls.task_name}_panda", cls.held_object(), cls.action_scale,
-                                  cls.safety_box())
-            cls._agent_cls = cache
-        return cache
+    def _make_agent_class(cls) -> type[HoldingPanda]:
+        return holding_panda(f"{cls.task_name}_panda", cls.held_object(), cls.action_scale,
+                             cls.safety_box())
 
     @classmethod
     def scene_description(cls) -> SceneDescription:
@@ -234,13 +415,6 @@ class InsertionTask(BaseEnv):
     # --- ManiSkill hooks ----------------------------------------------------------------------
 
     @property
-    def _default_sim_config(self):
-        return SimConfig(
-            sim_freq=self.sim_freq, control_freq=self.control_freq,
-            scene_config=SceneConfig(contact_offset=0.002, solver_position_iterations=15,
-                                     solver_velocity_iterations=1))
-
-    @property
     def _default_sensor_configs(self):
         # Two wrist cameras on the hand, either side of the fingers, looking at the tips.
         hand = self.agent.robot.links_map["panda_hand"]
@@ -259,9 +433,6 @@ class InsertionTask(BaseEnv):
         pose = sapien_utils.look_at(eye=[x + 0.22, y + 0.26, self.table_top + 0.22],
                                     target=[x, y, self.table_top + 0.08])
         return CameraConfig("render_camera", pose, 512, 512, fov=0.8, near=0.01, far=5.0)
-
-    def _load_agent(self, options: dict):
-        super()._load_agent(options, sapien.Pose())
 
     def _load_scene(self, options: dict):
         _, fixture = self.assets()
@@ -289,14 +460,6 @@ class InsertionTask(BaseEnv):
 
     def _after_reconfigure(self, options):
         super()._after_reconfigure(options)
-        robot = self.agent.robot._objs[0]
-        self._robot_entities = {link.entity for link in robot.links}
-        self._tcp_component = self.agent.controller._tcp
-        self._held_component = self.agent.held_link._objs[0]
-        self._pinocchio = robot.create_pinocchio_model()
-        names = [link.name for link in robot.links]
-        self._tcp_index = next(i for i, n in enumerate(names) if n.endswith("panda_hand_tcp"))
-        self._arm_mask = np.array([1] * 7 + [0] * (robot.dof - 7), dtype=np.int32)
         self._prepare_insertion_geometry()
         self._evaluation = self._evaluate_now()
 
@@ -313,40 +476,9 @@ class InsertionTask(BaseEnv):
         self._axis = np.asarray(g.insert_axis, dtype=np.float64)
         self._entry = np.asarray(g.entry_point, dtype=np.float64)
 
-    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
-        start = options.get("tcp_start")
-        if start is None:
-            dt, drot = sample_jitter(self._batched_episode_rng[0], *self.repeatability)
-            start = jittered(self.reset_tcp_pose(), dt, drot)
-        qpos = self.solve_ik(np.asarray(start, dtype=np.float64))
-        self.agent.robot.set_qpos(torch.as_tensor(qpos[None], dtype=torch.float32))
-        self.agent.robot.set_qvel(torch.zeros((1, len(qpos))))
-        self._wrench = np.zeros(6)
-        self._penetration = 0.0
-        self._evaluation = self._evaluate_now()
-
-    def solve_ik(self, tcp_pose: np.ndarray) -> np.ndarray:
-        """Joint positions (arm + closed fingers) that put the TCP at ``tcp_pose``."""
-        if self._ik_seed is None:
-            seed = np.zeros(self.agent.robot._objs[0].dof)
-            seed[:7] = self.agent.keyframes["rest"].qpos[:7]
-            self._ik_seed = self._solve_ik(self.reset_tcp_pose(), seed)
-        return self._solve_ik(tcp_pose, self._ik_seed)
-
-    def _solve_ik(self, tcp_pose: np.ndarray, seed: np.ndarray) -> np.ndarray:
-        qpos, ok, err = self._pinocchio.compute_inverse_kinematics(
-            self._tcp_index, pose_to_sapien(tcp_pose), initial_qpos=seed,
-            active_qmask=self._arm_mask, max_iterations=200)
-        if not ok:
-            raise RuntimeError(f"{self.task_name}: no arm configuration reaches the TCP pose "
-                               f"{np.round(tcp_pose, 4).tolist()} (IK error {err})")
-        qpos = np.asarray(qpos, dtype=np.float64)
-        qpos[7:] = self.agent.finger_opening
+    def _hand_qpos(self, qpos: np.ndarray) -> np.ndarray:
+        qpos[7:] = self.agent.finger_opening  # the fingers closed onto the object's body
         return qpos
-
-    def _after_control_step(self):
-        self._wrench, self._penetration = self._contact_wrench()
-        self._evaluation = self._evaluate_now()
 
     def _evaluate_now(self) -> tuple[bool, float, float]:
         depth, lateral = self.insertion_state()
@@ -357,6 +489,15 @@ class InsertionTask(BaseEnv):
         """``(success, depth, lateral)`` at the end of the last control step (or reset)."""
         return self._evaluation
 
+    def evaluation_info(self) -> dict[str, Any]:
+        success, depth, lateral = self._evaluation
+        return {"success": success, "insertion_depth": depth, "lateral_offset": lateral,
+                "progress": depth}
+
+    def end_effector_reading(self) -> np.ndarray:
+        """``gripper (1)``: the finger opening over the Franka Hand's 0.08 m stroke."""
+        return np.array([self.agent.gripper_width / 0.08])
+
     def evaluate(self) -> dict:
         success, depth, lateral = self._evaluation
         return {
@@ -364,30 +505,6 @@ class InsertionTask(BaseEnv):
             "insertion_depth": torch.tensor([depth]),
             "lateral_offset": torch.tensor([lateral]),
         }
-
-    def compute_sparse_reward(self, obs: Any, action: torch.Tensor, info: dict):
-        return info["success"].float()
-
-    def _get_obs_extra(self, info: dict) -> dict:
-        return {
-            "tcp_pose": torch.as_tensor(self.tcp_pose()[None], dtype=torch.float32),
-            "tcp_wrench": torch.as_tensor(self._wrench[None], dtype=torch.float32),
-        }
-
-    # --- readings (numpy, unbatched) ----------------------------------------------------------
-
-    def tcp_pose(self) -> np.ndarray:
-        """True TCP pose, base frame, xyz + xyzw."""
-        return sapien_to_pose(self._tcp_component.entity_pose)
-
-    def tcp_velocity(self) -> np.ndarray:
-        """TCP twist in the base frame: linear (m/s) then angular (rad/s)."""
-        c = self._tcp_component
-        return np.concatenate([c.linear_velocity, c.angular_velocity]).astype(np.float64)
-
-    def held_pose(self) -> np.ndarray:
-        """The held object's frame in the base frame."""
-        return sapien_to_pose(self._held_component.entity_pose)
 
     def insertion_state(self) -> tuple[float, float]:
         """``(depth, lateral)`` of the held object's tips in the fixture's opening (m), as
@@ -414,37 +531,3 @@ class InsertionTask(BaseEnv):
     def is_success(self, depth: float, lateral: float) -> bool:
         return bool(depth >= self.full_depth - self.seat_tolerance
                     and lateral <= self.lateral_tolerance)
-
-    @property
-    def wrench(self) -> np.ndarray:
-        """External wrench on the hand, fingers and held object from contacts at the end of the
-        last control step, reduced to the TCP: force (N) then torque (N·m), base frame."""
-        return self._wrench.copy()
-
-    @property
-    def penetration(self) -> float:
-        """Deepest interpenetration (m, >= 0) between the robot and the fixture or table at the
-        end of the last control step."""
-        return self._penetration
-
-    def _contact_wrench(self) -> tuple[np.ndarray, float]:
-        impulses, positions, signs = [], [], []
-        deepest = 0.0
-        robot = self._robot_entities
-        for contact in self.scene.px.get_contacts():
-            in0 = contact.bodies[0].entity in robot
-            if in0 == (contact.bodies[1].entity in robot):
-                continue  # robot-robot or scene-scene
-            sign = 1.0 if in0 else -1.0  # impulses act on bodies[0]
-            for point in contact.points:
-                impulses.append(point.impulse)
-                positions.append(point.position)
-                signs.append(sign)
-                deepest = max(deepest, -float(point.separation))
-        if not impulses:
-            return np.zeros(6), 0.0
-        f = np.asarray(impulses, dtype=np.float64) * (
-            np.asarray(signs)[:, None] / self.scene.px.timestep)
-        r = np.asarray(positions, dtype=np.float64) - self._tcp_component.entity_pose.p
-        torque = np.cross(r, f).sum(axis=0)
-        return np.concatenate([f.sum(axis=0), torque]), deepest

@@ -1,7 +1,8 @@
-"""The DESIGN.md env contract on top of a ManiSkill insertion task: numpy, unbatched, dict
-observations with sensor noise, 300-step episodes, the optional positional variation.
+"""The DESIGN.md env contract on top of a ManiSkill task: numpy, unbatched, dict observations
+with sensor noise, 300-step episodes, the optional positional variation.
 
-``benchmark.make_env("plug_insertion")`` returns an :class:`InsertionEnv`. One step:
+``benchmark.make_env("plug_insertion")`` returns an :class:`InsertionEnv` (the UR5 tasks use the
+same class: the task supplies its end-effector observation and its ``info`` entries). One step:
 
 1. the action (6 floats) is clipped to ``[-1, 1]``;
 2. the task's controller turns it into ``SafetyBox.clip(apply_action(tcp_pose, a, scale))`` and
@@ -14,16 +15,20 @@ observations with sensor noise, 300-step episodes, the optional positional varia
 Observation (``obs["state"]``; DESIGN.md): ``tcp_pose`` (7, xyz + xyzw, base frame),
 ``tcp_vel`` (6, m/s then rad/s, base frame), ``tcp_wrench`` (6, N then N·m: the contact wrench on
 the hand, fingers and held object reduced to the TCP, base frame), ``gripper`` (1, finger
-opening / 0.08 m: 0 closed, 1 open). With ``obs_mode="image"`` also ``obs["images"]`` →
+opening / 0.08 m: 0 closed, 1 open) on the Franka, ``hand`` (6, finger angles, 1 open, 0 closed,
+the real hand's register order) on the UR5 + Inspire hand. With ``obs_mode="image"`` also
+``obs["images"]`` →
 ``wrist_1``, ``wrist_2`` (uint8, H×W×3).
 
-``info``: ``success``, ``insertion_depth`` (m, tips past the entry face; negative above it),
-``lateral_offset`` (m), ``contact_force`` (N, norm of the true contact force), ``penetration``
-(m, deepest robot–fixture overlap), ``target`` (the commanded, clipped TCP target),
-``target_clipped`` (whether the safety box changed it), ``elapsed_steps``; ``reset`` also returns
-``start_pose`` and, with positional variation, ``reference_prefix`` (the planned connector from the
-randomized start to the demo's start, ``(P, 7)``, which ``InterventionWrapper`` prepends to the
-reference trajectory).
+``info``: ``success``, ``progress`` (m: the task's measure the recover points are found from),
+the task's own measures (insertion: ``insertion_depth`` — m, tips past the entry face, negative
+above it — and ``lateral_offset`` (m); hanging: ``aperture_x``, ``aperture_dy``, ``rim_height``;
+drawer: ``drawer_opening``, ``hooked``), ``contact_force`` (N, norm of the true contact
+force), ``penetration`` (m, deepest robot–fixture overlap), ``target`` (the commanded, clipped
+TCP target), ``target_clipped`` (whether the safety box changed it), ``elapsed_steps``;
+``reset`` also returns ``start_pose`` and, with positional variation, ``reference_prefix`` (the
+planned connector from the randomized start to the demo's start, ``(P, 7)``, which
+``InterventionWrapper`` prepends to the reference trajectory).
 
 Determinism: a fresh env and a seed reproduce an episode exactly (the shipped demos replay
 bit-for-bit). Later episodes of the same env depend on PhysX's contact bookkeeping left by the
@@ -47,13 +52,12 @@ import numpy as np
 
 from autoserl.planning.base import Planner, StraightLinePlanner
 from autoserl.pose import ActionScale, normalize_quat, quat_from_rotvec, quat_multiply
-from benchmark.tasks.base import InsertionTask, jittered, sample_jitter
+from benchmark.tasks.base import HoldingTask, jittered, sample_jitter
 
 __all__ = ["IMAGE_KEYS", "InsertionEnv", "SensorNoise", "render_device_problem"]
 
 IMAGE_KEYS = ("wrist_1", "wrist_2")
 OBS_MODES = ("state", "image")
-_GRIPPER_FULL_OPEN = 0.08  # m, the Franka Hand's stroke
 
 
 @dataclass(frozen=True)
@@ -107,7 +111,8 @@ class InsertionEnv(gym.Env):
     """A Franka insertion task under the DESIGN.md contract (see the module docstring).
 
     Args:
-        task_cls: the ManiSkill task (:class:`PlugInsertionTask`, :class:`UsbInsertionTask`).
+        task_cls: the ManiSkill task (:class:`PlugInsertionTask`, :class:`UsbInsertionTask`, or
+            a UR5 task, :mod:`benchmark.tasks.ur5_base`).
         obs_mode: ``"state"`` (no render device needed) or ``"image"`` (adds the wrist cameras).
         seed: seeds the first ``reset`` (reset jitter, sensor noise, positional variation).
         noise: add sensor noise to the observation (``False``: exact readings).
@@ -136,7 +141,7 @@ class InsertionEnv(gym.Env):
 
     def __init__(
         self,
-        task_cls: type[InsertionTask],
+        task_cls: type[HoldingTask],
         obs_mode: str = "state",
         seed: int | None = None,
         *,
@@ -188,8 +193,10 @@ class InsertionEnv(gym.Env):
 
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
         vec = lambda n: gym.spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)  # noqa: E731
+        ee_key, ee_size = task_cls.end_effector_key  # ("gripper", 1) or ("hand", 6)
+        self._ee_key = ee_key
         spaces: dict[str, gym.Space] = {"state": gym.spaces.Dict({
-            "tcp_pose": vec(7), "tcp_vel": vec(6), "tcp_wrench": vec(6), "gripper": vec(1)})}
+            "tcp_pose": vec(7), "tcp_vel": vec(6), "tcp_wrench": vec(6), ee_key: vec(ee_size)})}
         if obs_mode == "image":
             img = gym.spaces.Box(0, 255, shape=(image_size, image_size, 3), dtype=np.uint8)
             spaces["images"] = gym.spaces.Dict({k: img for k in IMAGE_KEYS})
@@ -300,12 +307,9 @@ class InsertionEnv(gym.Env):
 
     def _info(self, ms_info: dict | None = None) -> dict[str, Any]:
         task = self.task
-        success, depth, lateral = task.evaluation
         controller = task.agent.controller
         return {
-            "success": success,
-            "insertion_depth": depth,
-            "lateral_offset": lateral,
+            **task.evaluation_info(),
             "contact_force": float(np.linalg.norm(task.wrench[:3])),
             "penetration": task.penetration,
             "target": controller.last_target.copy(),
@@ -326,9 +330,9 @@ class InsertionEnv(gym.Env):
                                     rng.normal(0.0, n.angular_velocity, 3)])
         wrench = wrench + np.concatenate([rng.normal(0.0, n.force, 3),
                                           rng.normal(0.0, n.torque, 3)])
-        gripper = np.array([task.agent.gripper_width / _GRIPPER_FULL_OPEN])
         obs: dict[str, Any] = {"state": {
-            "tcp_pose": pose, "tcp_vel": vel, "tcp_wrench": wrench, "gripper": gripper}}
+            "tcp_pose": pose, "tcp_vel": vel, "tcp_wrench": wrench,
+            self._ee_key: task.end_effector_reading()}}
         if self.obs_mode == "image":
             data = ms_obs["sensor_data"]
             obs["images"] = {k: np.ascontiguousarray(data[k]["rgb"][0].cpu().numpy(),

@@ -3,11 +3,12 @@ Cartesian impedance controller that speaks the DESIGN.md action.
 
 Grasp
     The held object is a link of the arm's articulation, joined to ``panda_hand_tcp`` by a
-    **fixed joint** (PhysX reduced coordinates): an ideal grasp that neither slips nor rotates in
-    the fingers, whatever the contact force. The fingers are closed onto the object's body
-    (``FINGER_GAP`` short of touching it), so they exert no force and finger–object contacts never
-    pollute the wrench. The URDF's own links load unchanged (no ``<material>`` tags, so the arm
-    builds with no Vulkan device); the object's visual is added only when the scene can render.
+    **fixed joint** (PhysX reduced coordinates, :mod:`benchmark.tasks.holding`): an ideal grasp
+    that neither slips nor rotates in the fingers, whatever the contact force. The fingers are
+    closed onto the object's body (``FINGER_GAP`` short of touching it), so they exert no force
+    and finger–object contacts never pollute the wrench. The URDF's own links load unchanged (no
+    ``<material>`` tags, so the arm builds with no Vulkan device); the object's visual is added
+    only when the scene can render.
 
 Controller (``pd_ee_impedance``)
     A 6-DoF spring–damper (a PhysX D6 drive between the world and the TCP link) pulls the TCP
@@ -47,6 +48,7 @@ from mani_skill.utils import sapien_utils
 
 from autoserl.pose import ActionScale, SafetyBox, apply_action
 from autoserl.scene import ConvexBody, box_part
+from benchmark.tasks.holding import build_holding_articulation
 
 __all__ = [
     "FINGER_GAP",
@@ -239,31 +241,7 @@ class HoldingPanda(Panda):
     )
 
     def _load_articulation(self, initial_pose=None):
-        loader = self.scene.create_urdf_loader()
-        loader.name = self.uid
-        loader.fix_root_link = True
-        loader.disable_self_collisions = self.disable_self_collisions
-        sapien_utils.apply_urdf_config(loader, sapien_utils.parse_urdf_config(self.urdf_config))
-        builder = loader.parse(str(self.urdf_path))["articulation_builders"][0]
-        tcp = next(b for b in builder.link_builders if b.name == TCP_LINK)
-        self._add_held_link(builder.create_link_builder(tcp))
-        builder.initial_pose = initial_pose
-        self.robot = builder.build()
-        self.robot_link_names = [link.name for link in self.robot.get_links()]
-
-    def _add_held_link(self, link) -> None:
-        held = self.held
-        link.set_name(held.name)
-        link.set_joint_name(f"{held.name}_grasp")
-        link.set_joint_properties("fixed", [], pose_to_sapien(held.grasp), sapien.Pose())
-        material = physx.PhysxMaterial(held.friction, held.friction, 0.0)
-        for path in held.part_paths:
-            link.add_convex_collision_from_file(path, material=material)
-        link.set_mass_and_inertia(held.mass, sapien.Pose(list(held.center_of_mass)),
-                                  np.asarray(held.inertia, dtype=np.float64))
-        if held.visual_path is not None and self.scene.can_render():
-            mat = sapien.render.RenderMaterial(base_color=list(held.color))
-            link.add_visual_from_file(held.visual_path, material=mat)
+        build_holding_articulation(self, self.urdf_path, TCP_LINK, self.held, initial_pose)
 
     @property
     def _controller_configs(self):

@@ -1,0 +1,71 @@
+"""The robot commands' mistakes get one clear line each (exit 2), and nothing moves."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from autoserl.cli import main
+from autoserl.demo import Demonstration
+
+CELL = """
+task = "plug_insertion"
+robot = "franka"
+
+[arm]
+hostname = "172.16.0.2"
+
+[episode]
+home_pose = [0.5, 0.0, 0.25, 1.0, 0.0, 0.0, 0.0]
+control_hz = 20.0
+max_steps = 20
+settle_time = 0.0
+
+[reward]
+mode = "region"
+region_low = [-0.004, -0.004, -0.06]
+region_high = [0.004, 0.004, -0.03]
+"""
+
+
+@pytest.fixture
+def cell(tmp_path):
+    path = tmp_path / "cell.toml"
+    path.write_text(CELL)
+    return path
+
+
+def demo_file(path, scale=(0.01, 0.06)):
+    n = 6
+    Demonstration(np.tile([0.5, 0.0, 0.25, 1, 0, 0, 0], (n, 1)),
+                  np.tile([0, 0, -0.5, 0, 0, 0], (n, 1)), (1, 3), action_scale=scale).save(path)
+    return path
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["record-demo", "--robot", "{cell}", "--sim", "-o", "{existing}"], "exists; pass --force"),
+    (["record-demo", "--robot", "{cell}", "--sim", "--rp0", "3", "-o", "{new}"],
+     "both --rp0 and --rp1"),
+    (["replay-demo", "--robot", "{cell}", "--sim", "{other_scale}", "--yes"],
+     "recorded with action scale"),
+    (["train", "--sim", "--run-dir", "{run}"], "--sim rehearses a lab robot"),
+    (["train", "--robot", "{cell}", "--sim", "--run-dir", "{run}"], "--demo PATH"),
+    (["record-demo", "--robot", "{missing}", "--sim", "-o", "{new}"], "not found"),
+])
+def test_mistakes_name_the_fix(cell, tmp_path, capsys, argv, message):
+    paths = {"cell": cell, "existing": demo_file(tmp_path / "old.npz"),
+             "other_scale": demo_file(tmp_path / "ur5.npz", scale=(0.005, 0.05)),
+             "new": tmp_path / "new.npz", "run": tmp_path / "run",
+             "missing": tmp_path / "nope.toml"}
+    assert main([a.format(**paths) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "new.npz").exists()
+
+
+def test_replay_without_a_terminal_asks_for_yes(cell, tmp_path, capsys, monkeypatch):
+    demo = demo_file(tmp_path / "demo.npz")
+    monkeypatch.setattr("sys.stdin.isatty", lambda: False, raising=False)
+    assert main(["replay-demo", "--robot", str(cell), "--sim", str(demo), "--quiet"]) == 2
+    assert "pass --yes" in capsys.readouterr().err
+    assert Demonstration.load(demo).recover_points == (1, 3)  # untouched
