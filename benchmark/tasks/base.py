@@ -85,6 +85,14 @@ def jittered(pose: np.ndarray, dt: np.ndarray, drot: np.ndarray) -> np.ndarray:
     return np.concatenate([pose[:3] + dt, quat])
 
 
+def safety_box_metadata(box) -> dict[str, list[float]]:
+    """A task's safety box as plain lists, for the scene description's metadata."""
+    return {"translation_low": box.translation_low.tolist(),
+            "translation_high": box.translation_high.tolist(),
+            "rotation_low": box.rotation_low.tolist(),
+            "rotation_high": box.rotation_high.tolist()}
+
+
 class HoldingTask(BaseEnv):
     """What every task of the benchmark shares, whichever robot holds the object: ManiSkill
     setup (CPU physics, sparse reward, the agent class per task), the safety box from the reset
@@ -406,10 +414,7 @@ class InsertionTask(HoldingTask):
                 "success": {"full_depth": float(fixture.geometry.full_depth),
                             "seat_tolerance": cls.seat_tolerance,
                             "lateral_tolerance": cls.lateral_tolerance},
-                "safety_box": {"translation_low": box.translation_low.tolist(),
-                               "translation_high": box.translation_high.tolist(),
-                               "rotation_low": box.rotation_low.tolist(),
-                               "rotation_high": box.rotation_high.tolist()},
+                "safety_box": safety_box_metadata(box),
             })
 
     # --- ManiSkill hooks ----------------------------------------------------------------------

@@ -48,7 +48,7 @@ from mani_skill.utils import sapien_utils
 
 from autoserl.pose import ActionScale, SafetyBox, apply_action
 from autoserl.scene import ConvexBody, box_part
-from benchmark.tasks.holding import build_holding_articulation
+from benchmark.tasks.holding import HoldingAgentMixin, build_holding_articulation
 
 __all__ = [
     "FINGER_GAP",
@@ -222,7 +222,7 @@ class CartesianImpedanceController(BaseController):
 CartesianImpedanceConfig.controller_cls = CartesianImpedanceController
 
 
-class HoldingPanda(Panda):
+class HoldingPanda(HoldingAgentMixin, Panda):
     """ManiSkill's ``panda`` with a held object welded to its TCP and the impedance controller.
 
     Not registered by itself: :func:`holding_panda` makes one subclass per task, carrying the
@@ -243,18 +243,8 @@ class HoldingPanda(Panda):
     def _load_articulation(self, initial_pose=None):
         build_holding_articulation(self, self.urdf_path, TCP_LINK, self.held, initial_pose)
 
-    @property
-    def _controller_configs(self):
-        return dict(pd_ee_impedance=self.controller_config)
-
-    def set_action(self, action):
-        # ManiSkill's version calls np.isnan on a torch tensor (a NumPy 2 deprecation warning
-        # per step); the controller validates the action itself.
-        self.controller.set_action(action)
-
     def _after_init(self):
-        super()._after_init()
-        self.held_link = sapien_utils.get_obj_by_name(self.robot.get_links(), self.held.name)
+        super()._after_init()  # HoldingAgentMixin: the controller and the held link
         opening = self.finger_opening
         for name in self.gripper_joint_names:
             joint = sapien_utils.get_obj_by_name(self.robot.get_joints(), name)

@@ -21,7 +21,7 @@ from mani_skill.utils import sapien_utils
 if TYPE_CHECKING:
     from benchmark.tasks.franka import HeldObject
 
-__all__ = ["add_held_link", "build_holding_articulation"]
+__all__ = ["HoldingAgentMixin", "add_held_link", "build_holding_articulation"]
 
 
 def _pose(pose) -> sapien.Pose:
@@ -66,3 +66,22 @@ def build_holding_articulation(agent, urdf_path: str | Path, tcp_link: str, held
     builder.initial_pose = initial_pose
     agent.robot = builder.build()
     agent.robot_link_names = [link.name for link in agent.robot.get_links()]
+
+
+class HoldingAgentMixin:
+    """The agent side both holding robots share: the one Cartesian impedance controller
+    (``controller_config``) and the held object's link found after the articulation loads.
+    Put it before ManiSkill's agent class in the bases."""
+
+    @property
+    def _controller_configs(self):
+        return dict(pd_ee_impedance=self.controller_config)
+
+    def set_action(self, action):
+        # ManiSkill's version calls np.isnan on a torch tensor (a NumPy 2 deprecation warning
+        # per step); the controller validates the action itself.
+        self.controller.set_action(action)
+
+    def _after_init(self):
+        super()._after_init()
+        self.held_link = sapien_utils.get_obj_by_name(self.robot.get_links(), self.held.name)

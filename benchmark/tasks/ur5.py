@@ -23,12 +23,11 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import sapien
 from mani_skill.agents.base_agent import BaseAgent, Keyframe
-from mani_skill.utils import sapien_utils
 
 from autoserl.pose import SafetyBox
 from benchmark.assets.ur5 import ARM_JOINTS, HAND_ACTIVE_JOINTS, hand_source, resolved_urdf
 from benchmark.tasks.franka import CartesianImpedanceConfig, HeldObject
-from benchmark.tasks.holding import build_holding_articulation
+from benchmark.tasks.holding import HoldingAgentMixin, build_holding_articulation
 
 __all__ = ["GRASP_FINGERS", "HoldingUR5", "TCP_LINK", "holding_ur5"]
 
@@ -51,7 +50,7 @@ def _mimic_table() -> dict[str, tuple[str, float, float]]:
     return table
 
 
-class HoldingUR5(BaseAgent):
+class HoldingUR5(HoldingAgentMixin, BaseAgent):
     """UR5 + Inspire RH56 right hand holding a task's object (see the module docstring).
 
     Not registered by itself: :func:`holding_ur5` makes one subclass per task, carrying the
@@ -88,16 +87,8 @@ class HoldingUR5(BaseAgent):
                     link.add_cylinder_visual(record.pose, record.radius, record.length,
                                              material=material)
 
-    @property
-    def _controller_configs(self):
-        return dict(pd_ee_impedance=self.controller_config)
-
-    def set_action(self, action):
-        self.controller.set_action(action)
-
     def _after_init(self):
-        super()._after_init()
-        self.held_link = sapien_utils.get_obj_by_name(self.robot.get_links(), self.held.name)
+        super()._after_init()  # HoldingAgentMixin: the controller and the held link
         robot = self.robot._objs[0]
         names = [self._bare(j.name) for j in robot.active_joints]
         self.arm_indices = np.array([names.index(n) for n in ARM_JOINTS])

@@ -29,7 +29,7 @@ from mani_skill.utils import sapien_utils
 
 from autoserl.pose import compose, inverse
 from autoserl.scene import ConvexBody, SceneDescription, box_part
-from benchmark.tasks.base import HoldingTask
+from benchmark.tasks.base import HoldingTask, safety_box_metadata
 from benchmark.tasks.franka import HeldObject, pose_to_sapien
 from benchmark.tasks.ur5 import REST_ARM, HoldingUR5, holding_ur5
 
@@ -152,10 +152,7 @@ class UR5Task(HoldingTask):
                 "reset_tcp_pose": cls.reset_tcp_pose().tolist(),
                 "goal_tcp_pose": cls.goal_tcp_pose().tolist(),
                 "success": cls.success_region(),
-                "safety_box": {"translation_low": box.translation_low.tolist(),
-                               "translation_high": box.translation_high.tolist(),
-                               "rotation_low": box.rotation_low.tolist(),
-                               "rotation_high": box.rotation_high.tolist()},
+                "safety_box": safety_box_metadata(box),
             })
 
     # --- ManiSkill hooks ----------------------------------------------------------------------
