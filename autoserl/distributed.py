@@ -38,6 +38,7 @@ import torch
 
 from autoserl.actor_learner import UpdateLoop
 from autoserl.learner import MixedSampler, SACAgent
+from autoserl.trainer import env_method
 
 __all__ = ["LearnerServer", "LearnerUnreachable", "RayLearner", "init_ray"]
 
@@ -182,18 +183,6 @@ def _to_cpu(tree: Any) -> Any:
     return tree
 
 
-def _call_env(env: Any, name: str) -> bool:
-    """Call ``env.<name>()`` on the first env of the wrapper chain that has it."""
-    target = env
-    while target is not None:
-        fn = getattr(target, name, None)
-        if callable(fn):
-            fn()
-            return True
-        target = getattr(target, "env", None)
-    return False
-
-
 class RayLearner:
     """The actor's side of the split (see the module docstring); the trainer's learner when
     ``TrainConfig.ray_address`` is set."""
@@ -238,7 +227,9 @@ class RayLearner:
                 waited = time.monotonic() - started
                 if not held:
                     held = True
-                    _call_env(self.trainer.base_env, "hold")
+                    hold = env_method(self.trainer.base_env, "hold")
+                    if hold is not None:
+                        hold()
                     log.warning("the learner has not answered %s for %.1f s: robot held, "
                                 "waiting up to %.0f s", what, waited, self.wait)
                 if waited > self.wait:

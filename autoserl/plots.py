@@ -8,7 +8,10 @@ import json
 from pathlib import Path
 
 
-def _rows(path: Path) -> list[dict]:
+def read_rows(path: str | Path) -> list[dict[str, str]]:
+    """The rows of a run's CSV log (``episodes.csv``, ``evaluations.csv``, ...) as written;
+    empty while the file does not exist yet."""
+    path = Path(path)
     if not path.is_file():
         return []
     with open(path, newline="") as fh:
@@ -23,8 +26,8 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
     import matplotlib.pyplot as plt
 
     run_dir = Path(run_dir)
-    episodes = _rows(run_dir / "episodes.csv")
-    evals = _rows(run_dir / "evaluations.csv")
+    episodes = read_rows(run_dir / "episodes.csv")
+    evals = read_rows(run_dir / "evaluations.csv")
     if not episodes:
         raise ValueError(f"{run_dir} has no episodes.csv rows yet: is it a training run directory?")
     config_path = run_dir / "run_config.json"

@@ -526,15 +526,23 @@ def _raise_keyboard_interrupt(signum, frame):  # SIGTERM → the Ctrl-C path (st
     raise KeyboardInterrupt
 
 
-def _stop_robot(env: Any) -> None:
-    """Stop the robot before anything else (real envs expose ``stop()``; sims need nothing)."""
+def env_method(env: Any, name: str) -> Callable[[], Any] | None:
+    """The first ``name()`` along the wrapper chain (``env``, ``env.env``, ...), or ``None``:
+    real envs have ``stop()`` and ``hold()``, simulated ones need neither."""
     target = env
     while target is not None:
-        stop: Callable[[], Any] | None = getattr(target, "stop", None)
-        if callable(stop):
-            try:
-                stop()
-            except Exception:  # stopping must never be what crashes the shutdown
-                log.exception("stopping the robot failed")
-            return
+        fn = getattr(target, name, None)
+        if callable(fn):
+            return fn
         target = getattr(target, "env", None)
+    return None
+
+
+def _stop_robot(env: Any) -> None:
+    """Stop the robot before anything else."""
+    stop = env_method(env, "stop")
+    if stop is not None:
+        try:
+            stop()
+        except Exception:  # stopping must never be what crashes the shutdown
+            log.exception("stopping the robot failed")

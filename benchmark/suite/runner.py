@@ -65,13 +65,10 @@ def code_version() -> str:
         return f"autoserl {__version__}"
 
 
-def _read_csv(path: Path) -> list[dict]:
-    import csv
+def _read_csv(path: Path) -> list[dict[str, float]]:
+    from autoserl.plots import read_rows
 
-    if not path.is_file():
-        return []
-    with open(path, newline="") as fh:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+    return [{k: float(v) for k, v in row.items()} for row in read_rows(path)]
 
 
 def cached_demos(results: str | Path, task: str, n: int, seed: int) -> list[str]:
