@@ -197,6 +197,7 @@ class RayLearner:
         self.metrics: dict = {}
         self.timeout, self.wait = float(cfg.learner_timeout), float(cfg.learner_wait)
         self.holds: list[float] = []  # seconds the robot was held for an unreachable learner
+        self.hold_starts: list[float] = []  # when each unanswered call was made (monotonic)
         self._pending: list[tuple] = []
         self._last_add = None
         self._learner_steps = 0
@@ -239,6 +240,7 @@ class RayLearner:
             except exceptions.RayActorError as exc:
                 raise LearnerUnreachable(f"the learner process died ({what})") from exc
         if held:
+            self.hold_starts.append(started)
             self.holds.append(time.monotonic() - started)
             log.warning("the learner answered after %.1f s: resuming", self.holds[-1])
         return out

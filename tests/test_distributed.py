@@ -84,18 +84,20 @@ def sim_arm_env(control_hz=20.0):
 
 def test_an_unreachable_learner_holds_the_robot_then_the_run_resumes(tmp_path):
     env, arm = sim_arm_env()
+    # A timeout well above a busy learner's ordinary answer time (and no multi-second first
+    # compile), so the drill's silence is the only one.
     cfg = TrainConfig(total_steps=120, learning_starts=20, eval_every=0, progress=False,
-                      ray_address="local", sync_every=10, learner_timeout=0.3,
+                      ray_address="local", sync_every=10, learner_timeout=1.0,
                       learner_threads=1)
     trainer = Trainer(env, record_demo(), tmp_path, interventions=InterventionConfig(),
-                      sac=SACConfig(batch_size=32), config=cfg)
+                      sac=SACConfig(batch_size=32, compile=False), config=cfg)
     drill = {}
 
     def partition():
         while trainer.learner is None or trainer.step < 40:
             time.sleep(0.005)
         drill["start"] = time.monotonic()
-        trainer.learner.server.hold_for.remote(2.0)
+        trainer.learner.server.hold_for.remote(3.0)
 
     threading.Thread(target=partition, daemon=True).start()
     try:
@@ -104,13 +106,14 @@ def test_an_unreachable_learner_holds_the_robot_then_the_run_resumes(tmp_path):
         env.close()
     assert result.steps == 120 and not result.interrupted
     holds = trainer.learner.holds
-    assert len(holds) == 1 and 1.0 < holds[0] < 3.0
-    # the arm was stopped once the learner had been silent for learner_timeout ...
-    start = drill["start"]
-    stops = [t for t in arm.stop_times if t >= start]
-    assert stops and stops[0] - start < cfg.learner_timeout + env.settings.period + 0.5
+    assert len(holds) == 1 and 2.0 < holds[0] < 4.0
+    # the arm was stopped once a call had gone unanswered for learner_timeout ...
+    call = trainer.learner.hold_starts[0]
+    assert call >= drill["start"]
+    stops = [t for t in arm.stop_times if t >= call]
+    assert stops and stops[0] - call < cfg.learner_timeout + env.settings.period + 0.5
     # ... and was sent nothing until the learner answered
-    quiet = [t for t, _ in arm.commands if stops[0] < t < stops[0] + holds[0] - 0.5]
+    quiet = [t for t, _ in arm.commands if stops[0] < t < call + holds[0] - 0.2]
     assert quiet == []
     assert env.fault is None
 
