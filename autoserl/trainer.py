@@ -270,8 +270,9 @@ class Trainer:
         }
 
     def save(self) -> Path:
-        path = save_checkpoint(self.run_dir, self.state_dict(), self.demo_buffer,
-                               self.replay_buffer)
+        with interrupts_deferred():
+            path = save_checkpoint(self.run_dir, self.state_dict(), self.demo_buffer,
+                                   self.replay_buffer)
         log.info("checkpoint at step %d → %s", self.step, path)
         return path
 
@@ -541,6 +542,29 @@ def _tb_write(tb, prefix: str, row: dict, step: int) -> None:
 
 def _raise_keyboard_interrupt(signum, frame):  # SIGTERM → the Ctrl-C path (stop, save)
     raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def interrupts_deferred():
+    """Ctrl-C or SIGTERM during the block takes effect (``KeyboardInterrupt``) once it is over.
+
+    A checkpoint write must not be cut: raised inside ``torch.save``'s zip writer, the
+    interrupt left a broken archive behind and came out as a ``RuntimeError``, so an
+    interrupted run ended as a fault. Signals can only be caught on the main thread; elsewhere
+    the block runs as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if caught:
+        raise KeyboardInterrupt
 
 
 def env_method(env: Any, name: str) -> Callable[[], Any] | None:

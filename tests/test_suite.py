@@ -189,7 +189,9 @@ def test_the_report_renders_every_table_and_figure_in_a_headless_browser(suite_f
     suite = load_suite(suite_file)
     results = local_results
     out = write_report(suite, results, tmp_path / "report")
-    assert out["tables"] == ["table1", "table2", "table3"]
+    assert out["tables"] == ["table1", "table2", "table3", "critic"]
+    rl_runs = [s for s in suite.runs(suite.select(["all"])) if s.kind == "rl"]
+    assert all(load_record(results, s)["critic"]["transitions"] >= 0 for s in rl_runs)
     assert {"table1_success", "table2_success", "table3_success", "interventions",
             "trajectory"} <= set(out["figures"])
     md = out["markdown"].read_text()
@@ -210,7 +212,8 @@ def test_the_report_renders_every_table_and_figure_in_a_headless_browser(suite_f
          page.as_uri()], capture_output=True, text=True, timeout=120).stdout
     start = dom.index("data-check=\"") + len("data-check=\"")
     check = json.loads(dom[start:dom.index("\"", start)].replace("&quot;", "\""))
-    assert [t[0] for t in check["tables"]] == ["table1", "table2", "table3"]
-    assert all(rows == 2 for _, rows in check["tables"])  # header + the one task
+    assert [t[0] for t in check["tables"]] == ["table1", "table2", "table3", "critic"]
+    assert all(rows == 2 for _, rows in check["tables"][:3])  # header + the one task
+    assert check["tables"][3][1] == 1 + len(rl_runs)  # header + every RL run
     assert {i[0] for i in check["images"]} == {f"fig-{f}" for f in out["figures"]}
     assert all(ok for _, ok in check["images"])

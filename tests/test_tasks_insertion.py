@@ -13,6 +13,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -202,6 +203,29 @@ def test_safety_box_clips_every_target(env):
         assert np.all(np.abs(rel_r) <= box.rotation_high + 0.005)
     # the clip is the shared one: commanding far below the socket stops 1 cm under the goal
     assert box.translation_low[2] == pytest.approx(-0.16)
+
+
+def test_an_object_pressed_into_the_clutter_does_not_throw_the_arm():
+    """A SERL policy's episode (plug, default cell, its reset seed and its 117 actions) in which
+    the plug, a millimetre into a finger while the hand met the outlet plate, was pushed out at
+    PhysX's unbounded depenetration speed: 358 N, a 3.5 cm jump and a 1.37 rad twist in one
+    step, then 10 cm outside the safety box. With the robot's links capped at
+    ``HoldingTask.max_depenetration_velocity`` the arm stays as the impedance holds it."""
+    data = np.load(Path(__file__).parent / "data" / "plug_clutter_blowup_actions.npz")
+    env = benchmark.make_env("plug_insertion")
+    try:
+        obs, _ = env.reset(seed=int(data["reset_seed"]))
+        start = obs["state"]["tcp_pose"]
+        box = env.safety_box
+        for action in data["actions"]:
+            obs, *_ = env.step(action)
+            pose = obs["state"]["tcp_pose"]
+            assert rotation_distance(pose, start) < 0.1
+            rel_t, _ = box.relative(pose)
+            assert np.all(rel_t <= box.translation_high + 0.01)
+            assert np.all(rel_t >= box.translation_low - 0.01)
+    finally:
+        env.close()
 
 
 def test_fully_inserted_object_overlaps_no_convex_part(task):

@@ -183,3 +183,48 @@ def test_resume_refuses_a_different_method(tmp_path):
     other = small_trainer(tmp_path, 50, interventions=None)
     with pytest.raises(ValueError, match="written by a run with interventions"):
         other.resume()
+
+
+def test_the_command_line_sets_optional_fields_such_as_serls_critic_subsample(tmp_path):
+    """SERL's REDQ critic (10 critics, the minimum of a random 2) is a named SAC config; its
+    ``int | None`` subsample field must be reachable from ``autoserl train`` like any other."""
+    from autoserl.cli import build_parser
+    from autoserl.commands.train import _run_config
+
+    args = build_parser().parse_args([
+        "train", "--task", "kinematic_insertion", "--run-dir", str(tmp_path / "run"),
+        "--sac-critic-ensemble-size", "10", "--sac-critic-subsample-size", "2",
+        "--sac-target-entropy", "-2.5"])
+    sac = SACConfig.from_dict(_run_config(args)["sac"])
+    assert (sac.critic_ensemble_size, sac.critic_subsample_size) == (10, 2)
+    assert sac.target_entropy == -2.5
+    defaults = _run_config(build_parser().parse_args([
+        "train", "--task", "kinematic_insertion", "--run-dir", str(tmp_path / "other")]))
+    assert SACConfig.from_dict(defaults["sac"]).critic_subsample_size is None
+
+
+def test_a_signal_during_a_checkpoint_write_takes_effect_once_it_is_written(tmp_path,
+                                                                            monkeypatch):
+    """SIGTERM inside ``torch.save`` broke the archive and ended the run as a fault; now the
+    write completes and the interrupt follows it."""
+    import autoserl.trainer as trainer_module
+
+    trainer = small_trainer(tmp_path, 60, learning_starts=10_000)
+    trainer.run()
+    write = trainer_module.save_checkpoint
+
+    def signalled_write(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)  # arrives mid-write ...
+        time.sleep(0.05)  # ... its handler runs here
+        return write(*args, **kwargs)
+
+    monkeypatch.setattr(trainer_module, "save_checkpoint", signalled_write)
+    previous = signal.signal(signal.SIGTERM, trainer_module._raise_keyboard_interrupt)
+    try:
+        trainer.step = 61  # a state the earlier checkpoint does not hold
+        with pytest.raises(KeyboardInterrupt):
+            trainer.save()
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert load_checkpoint(tmp_path)[0]["step"] == 61
+    assert signal.getsignal(signal.SIGTERM) is previous

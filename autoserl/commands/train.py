@@ -39,18 +39,22 @@ RUN_CONFIG = "run_config.json"
 METHODS = ("autoserl", "serl")
 
 
+_NUMBER_TYPES = {"int": int, int: int, "float": float, float: float,
+                 "int | None": int, "float | None": float}
+
+
 def _add_dataclass_args(parser: argparse.ArgumentParser, cls, prefix: str = "",
                         skip: tuple[str, ...] = ()) -> None:
     group = parser.add_argument_group(cls.__name__)
     for f in fields(cls):
-        if f.name in skip or f.type not in ("int", "float", "bool", int, float, bool):
+        kind = _NUMBER_TYPES.get(f.type)
+        if f.name in skip or (kind is None and f.type not in ("bool", bool)):
             continue
         flag = "--" + (prefix + f.name).replace("_", "-")
-        if f.type in ("bool", bool):
+        if kind is None:
             group.add_argument(flag, dest=prefix + f.name, default=None,
                                action=argparse.BooleanOptionalAction, help=f"default {f.default}")
-        else:
-            kind = int if f.type in ("int", int) else float
+        else:  # an optional field (``int | None``) can be set, not unset: its default is None
             group.add_argument(flag, dest=prefix + f.name, type=kind, default=None,
                                help=f"default {f.default}")
 
@@ -216,18 +220,37 @@ def train(args: argparse.Namespace) -> int:
     return 130 if result.interrupted else 0
 
 
-def evaluate_checkpoint(args: argparse.Namespace) -> int:
-    run_dir = Path(args.run_dir)
+def _trainer_at_checkpoint(run_dir: Path, **train: Any) -> tuple[Trainer, dict]:
+    """The trainer of a finished or stopped run, loaded from its checkpoint, and its config."""
     saved = run_dir / RUN_CONFIG
     if not saved.is_file():
         raise ValueError(f"{saved} not found: pass the run directory `autoserl train` wrote")
     config = json.loads(saved.read_text())
-    config["train"]["eval_episodes"] = args.episodes
+    config["train"].update(train)
     trainer = build_trainer(config, run_dir, progress=False)
     if not trainer.resume():
         raise ValueError(f"{run_dir} holds no checkpoint yet")
+    return trainer, config
+
+
+def evaluate_checkpoint(args: argparse.Namespace) -> int:
+    trainer, config = _trainer_at_checkpoint(Path(args.run_dir), eval_episodes=args.episodes)
     result = trainer.run_evaluation()
     print(f"{config['task']} ({config['method']}, step {trainer.step}): {result}")
+    return 0
+
+
+def check_critic_command(args: argparse.Namespace) -> int:
+    from autoserl.diagnostics import check_critic
+    from autoserl.pose import ActionScale
+
+    trainer, _ = _trainer_at_checkpoint(Path(args.run_dir))
+    demo = trainer.demos[0]
+    result = check_critic(trainer.agent, trainer.replay_buffer, demo.tcp_poses[-1, :3],
+                          ActionScale.of(demo.action_scale).translation)
+    print(f"critic of {args.run_dir} at step {trainer.step}:\n{result}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(result.to_dict(), indent=2))
     return 0
 
 
@@ -274,6 +297,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("run_dir", help="a run directory written by `autoserl train`")
     e.add_argument("--episodes", type=int, default=50)
     e.set_defaults(func=evaluate_checkpoint)
+
+    c = sub.add_parser(
+        "critic", help="check a run's critic against the returns it got (overestimation)",
+        description=("Compares the critic of a run's checkpoint with the discounted returns of "
+                     "its replay buffer, and with the most any policy can be worth at each "
+                     "episode's start (the demo's goal is at least distance / action scale "
+                     "steps away). See autoserl.diagnostics."))
+    c.add_argument("run_dir", help="a run directory written by `autoserl train`")
+    c.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
+    c.set_defaults(func=check_critic_command)
 
     pl = sub.add_parser("plot", help="plot a run's success and intervention curves (PNG)")
     pl.add_argument("run_dir", help="a run directory written by `autoserl train`")

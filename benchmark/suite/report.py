@@ -110,6 +110,33 @@ def _tables(suite: Suite, results: Path) -> list[tuple[str, str, dict]]:
     return out
 
 
+def _number(value: float | None) -> str:
+    return "–" if value is None else f"{value:.3f}"
+
+
+def _critic_table(suite: Suite, results: Path) -> tuple[str, str, dict] | None:
+    """Every RL run's final critic against the returns it got: a critic far above them has
+    extrapolated, and its actor climbs that instead of the data (:mod:`autoserl.diagnostics`)."""
+    rows = []
+    for spec in suite.runs(list(suite.experiments.values())):
+        record = load_record(results, spec)
+        critic = (record or {}).get("critic")
+        if not critic:
+            continue
+        final = (f"{record['final_successes']}/{record['final_episodes']}"
+                 if record.get("final_successes") is not None else "–")
+        rows.append([spec.task, spec.method, str(spec.seed), final,
+                     f"{_number(critic['q_mean'])} / {_number(critic['return_mean'])}",
+                     f"{_number(critic['start_q_mean'])} / "
+                     f"{_number(critic['start_return_mean'])}",
+                     _number(critic["policy_margin"])])
+    if not rows:
+        return None
+    return ("critic", "The critic against the returns each run got (final checkpoint)", _table(
+        ["task", "method", "seed", "final success", "replay: mean Q / discounted return",
+         "episode starts: Q(s0, pi) / return", "actor's margin Q(s, pi) - Q(s, a)"], rows))
+
+
 def _figure_png(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
@@ -264,6 +291,9 @@ def write_report(suite: Suite, results: str | Path, out_dir: str | Path) -> dict
     results, out = Path(results), Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tables = _tables(suite, results)
+    critic = _critic_table(suite, results)
+    if critic is not None:
+        tables.append(critic)
     figures = _figures(suite, results)
     for name, _, png in figures:
         (out / f"{name}.png").write_bytes(png)

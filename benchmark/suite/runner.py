@@ -118,6 +118,7 @@ def _rl_run(spec: RunSpec, directory: Path, results: str | Path) -> dict:
     if result.interrupted:
         raise KeyboardInterrupt
     trajectory = _policy_trajectory(trainer)
+    critic = _critic_check(trainer)
     # Relative to the results folder in the record, so a moved results folder still reads.
     recorded = {**config, "demo_files": [os.path.relpath(p, results)
                                          for p in config["demo_files"]]}
@@ -125,8 +126,18 @@ def _rl_run(spec: RunSpec, directory: Path, results: str | Path) -> dict:
             "episodes": result.episodes, "terminated_at_step": result.terminated_at_step,
             "evaluations": result.evaluations,
             "episode_curve": _read_csv(directory / "episodes.csv"),
-            "trajectory": trajectory,
+            "trajectory": trajectory, "critic": critic,
             "demo_positions": trainer.demos[0].positions.tolist()}
+
+
+def _critic_check(trainer: Any) -> dict:
+    """The final critic against the returns of the run (:mod:`autoserl.diagnostics`)."""
+    from autoserl.diagnostics import check_critic
+    from autoserl.pose import ActionScale
+
+    demo = trainer.demos[0]
+    return check_critic(trainer.agent, trainer.replay_buffer, demo.tcp_poses[-1, :3],
+                        ActionScale.of(demo.action_scale).translation).to_dict()
 
 
 def _policy_trajectory(trainer: Any) -> list[list[float]]:

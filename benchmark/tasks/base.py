@@ -104,7 +104,8 @@ class HoldingTask(BaseEnv):
 
     A subclass supplies: :meth:`reset_tcp_pose`, :meth:`_make_agent_class`, ``_load_scene``,
     :meth:`_evaluate_now` (the value :attr:`evaluation` holds), :meth:`evaluation_info`,
-    :meth:`end_effector_reading`, ``tcp_link_name`` / ``arm_dof`` and :meth:`_hand_qpos`.
+    :meth:`end_effector_reading`, :meth:`grasp` (the held object in the TCP frame),
+    ``tcp_link_name`` / ``arm_dof`` and :meth:`_hand_qpos`.
     """
 
     SUPPORTED_ROBOTS = None
@@ -133,6 +134,18 @@ class HoldingTask(BaseEnv):
     wrist_camera_eye: ClassVar[tuple[float, float, float]] = (0.0, 0.0, 0.0)
     wrist_camera_target: ClassVar[tuple[float, float, float]] = (0.0, 0.0, 1.0)
     wrist_camera_up: ClassVar[tuple[float, float, float]] = (0.0, 1.0, 0.0)
+    held_friction: ClassVar[float] = HeldObject.friction
+    # How fast PhysX may push the robot's links (the held object is one) out of a penetration.
+    # Its default is unbounded (1e32 m/s): a plug pressed a millimetre into a finger while the
+    # hand met the clutter was thrown out within a substep and the arm with it — 358 N, 3.5 cm
+    # and a 1.37 rad twist in one control step, then 10 cm outside the safety box (measured in
+    # a SERL run's replayed episode; twists over 0.1 rad, up to 1.45 rad, were in the replay
+    # buffers of 15 of 17 plug and USB training runs). Replaying that run's 17 episodes'
+    # actions, the largest twist was 0.148 rad at 1 m/s and 0.058 rad at 0.2 m/s: twice the
+    # fastest commanded motion (1 cm per 0.1 s step), so a millimetre's penetration still
+    # clears within two substeps.
+    max_depenetration_velocity: ClassVar[float] = 0.2
+    held_color: ClassVar[tuple[float, float, float, float]] = (0.15, 0.15, 0.15, 1.0)
 
     def __init__(self, *args, camera_size: int | None = None, clutter: bool = True, **kwargs):
         if camera_size is not None:
@@ -157,6 +170,26 @@ class HoldingTask(BaseEnv):
         if found is None:
             found = _ASSETS[cls.task_name] = load_task_assets(cls.task_name)
         return found
+
+    @classmethod
+    def held_object(cls) -> HeldObject:
+        """The held object as the agent's welded link: its CoACD parts, mass properties and
+        seat in the hand (:meth:`grasp`)."""
+        held, _ = cls.assets()
+        inertia = np.asarray(held.inertia, dtype=np.float64)
+        moments = np.diag(inertia) if inertia.ndim == 2 else inertia
+        return HeldObject(
+            name=held.name, part_paths=tuple(str(p) for p in held.part_paths),
+            visual_path=str(held.source_mesh), grasp=cls.grasp(),
+            body_width=cls.held_body_width(held), mass=held.mass,
+            center_of_mass=tuple(float(v) for v in held.center_of_mass),
+            inertia=tuple(float(v) for v in moments), color=cls.held_color,
+            friction=cls.held_friction)
+
+    @classmethod
+    def held_body_width(cls, held: Asset) -> float:
+        """The held body's extent along the fingers' closing axis (0: a hand that wraps it)."""
+        return 0.0
 
     @classmethod
     def clutter_asset(cls) -> Asset:
@@ -226,6 +259,8 @@ class HoldingTask(BaseEnv):
     def _after_reconfigure(self, options):
         super()._after_reconfigure(options)
         robot = self.agent.robot._objs[0]
+        for link in robot.links:
+            link.set_max_depenetration_velocity(self.max_depenetration_velocity)
         self._robot_entities = {link.entity for link in robot.links}
         self._tcp_component = self.agent.controller._tcp
         self._held_component = self.agent.held_link._objs[0]
@@ -459,7 +494,6 @@ class InsertionTask(HoldingTask):
     engage_depth: ClassVar[float] = 0.003  # inserts this deep are engaged in the openings (m)
     fixture_friction: ClassVar[float] = 0.3
     fixture_color: ClassVar[tuple[float, float, float, float]] = (0.95, 0.95, 0.92, 1.0)
-    held_color: ClassVar[tuple[float, float, float, float]] = (0.15, 0.15, 0.15, 1.0)
 
     # --- geometry (no simulator needed) -----------------------------------------------------
 
@@ -491,17 +525,9 @@ class InsertionTask(HoldingTask):
         return pose
 
     @classmethod
-    def held_object(cls) -> HeldObject:
-        held, _ = cls.assets()
-        inertia = np.asarray(held.inertia, dtype=np.float64)
-        moments = np.diag(inertia) if inertia.ndim == 2 else inertia
-        return HeldObject(
-            name=held.name, part_paths=tuple(str(p) for p in held.part_paths),
-            visual_path=str(held.source_mesh), grasp=cls.grasp(),
-            body_width=float(held.geometry.body_size[1]), mass=held.mass,
-            center_of_mass=tuple(float(v) for v in held.center_of_mass),
-            inertia=tuple(float(v) for v in moments),
-            color=cls.held_color)
+    def held_body_width(cls, held: Asset) -> float:
+        """The held body's extent between the Franka Hand's pads (its ``y``)."""
+        return float(held.geometry.body_size[1])
 
     @classmethod
     def _make_agent_class(cls) -> type[HoldingPanda]:

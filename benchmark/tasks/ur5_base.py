@@ -30,7 +30,7 @@ from mani_skill.utils import sapien_utils
 from autoserl.pose import compose, inverse
 from autoserl.scene import ConvexBody, SceneDescription, box_part
 from benchmark.tasks.base import HoldingTask, safety_box_metadata
-from benchmark.tasks.franka import HeldObject, pose_to_sapien
+from benchmark.tasks.franka import pose_to_sapien
 from benchmark.tasks.ur5 import REST_ARM, HoldingUR5, holding_ur5
 
 __all__ = ["HAND_DOWN", "UR5Task", "inspire_hand_body"]
@@ -113,17 +113,6 @@ class UR5Task(HoldingTask):
     def tcp_pose_for(cls, held_pose: np.ndarray) -> np.ndarray:
         """The TCP pose that puts the held object at ``held_pose``."""
         return compose(np.asarray(held_pose, dtype=np.float64), inverse(cls.grasp()))
-
-    @classmethod
-    def held_object(cls) -> HeldObject:
-        held, _ = cls.assets()
-        inertia = np.asarray(held.inertia, dtype=np.float64)
-        return HeldObject(
-            name=held.name, part_paths=tuple(str(p) for p in held.part_paths),
-            visual_path=str(held.source_mesh), grasp=cls.grasp(), body_width=0.0,
-            mass=held.mass, center_of_mass=tuple(float(v) for v in held.center_of_mass),
-            inertia=tuple(float(v) for v in np.diag(inertia)), color=cls.held_color,
-            friction=cls.held_friction)
 
     @classmethod
     def _make_agent_class(cls) -> type[HoldingUR5]:
