@@ -23,12 +23,14 @@ its data.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 import torch
 
 from autoserl.learner.buffers import ReplayBuffer, to_batch
 from autoserl.learner.sac import SACAgent
+from autoserl.pose import ActionScale
 
 
 def chronological_indices(buffer: ReplayBuffer) -> np.ndarray:
@@ -159,3 +161,11 @@ def check_critic(agent: SACAgent, replay: ReplayBuffer, goal_position: np.ndarra
         start_states=int(len(starts)) if goal_position is not None and step else 0,
         start_q_mean=start_q, start_return_mean=start_return, start_bound_mean=start_bound,
         start_over_bound=over)
+
+
+def check_trainer_critic(trainer: Any) -> CriticCheck:
+    """:func:`check_critic` on a :class:`~autoserl.trainer.Trainer`'s agent and replay buffer,
+    with its first demonstration's final pose as the goal."""
+    demo = trainer.demos[0]
+    return check_critic(trainer.agent, trainer.replay_buffer, demo.tcp_poses[-1, :3],
+                        ActionScale.of(demo.action_scale).translation)

@@ -241,13 +241,10 @@ def evaluate_checkpoint(args: argparse.Namespace) -> int:
 
 
 def check_critic_command(args: argparse.Namespace) -> int:
-    from autoserl.diagnostics import check_critic
-    from autoserl.pose import ActionScale
+    from autoserl.diagnostics import check_trainer_critic
 
     trainer, _ = _trainer_at_checkpoint(Path(args.run_dir))
-    demo = trainer.demos[0]
-    result = check_critic(trainer.agent, trainer.replay_buffer, demo.tcp_poses[-1, :3],
-                          ActionScale.of(demo.action_scale).translation)
+    result = check_trainer_critic(trainer)
     print(f"critic of {args.run_dir} at step {trainer.step}:\n{result}")
     if args.json:
         Path(args.json).write_text(json.dumps(result.to_dict(), indent=2))

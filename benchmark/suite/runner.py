@@ -91,6 +91,7 @@ def cached_demos(results: str | Path, task: str, n: int, seed: int) -> list[str]
 
 def _rl_run(spec: RunSpec, directory: Path, results: str | Path) -> dict:
     from autoserl.commands.train import RUN_CONFIG, build_trainer, make_run_config
+    from autoserl.diagnostics import check_trainer_critic
 
     s = spec.settings
     saved = directory / RUN_CONFIG
@@ -118,7 +119,7 @@ def _rl_run(spec: RunSpec, directory: Path, results: str | Path) -> dict:
     if result.interrupted:
         raise KeyboardInterrupt
     trajectory = _policy_trajectory(trainer)
-    critic = _critic_check(trainer)
+    critic = check_trainer_critic(trainer).to_dict()  # the final critic against the run's returns
     # Relative to the results folder in the record, so a moved results folder still reads.
     recorded = {**config, "demo_files": [os.path.relpath(p, results)
                                          for p in config["demo_files"]]}
@@ -128,16 +129,6 @@ def _rl_run(spec: RunSpec, directory: Path, results: str | Path) -> dict:
             "episode_curve": _read_csv(directory / "episodes.csv"),
             "trajectory": trajectory, "critic": critic,
             "demo_positions": trainer.demos[0].positions.tolist()}
-
-
-def _critic_check(trainer: Any) -> dict:
-    """The final critic against the returns of the run (:mod:`autoserl.diagnostics`)."""
-    from autoserl.diagnostics import check_critic
-    from autoserl.pose import ActionScale
-
-    demo = trainer.demos[0]
-    return check_critic(trainer.agent, trainer.replay_buffer, demo.tcp_poses[-1, :3],
-                        ActionScale.of(demo.action_scale).translation).to_dict()
 
 
 def _policy_trajectory(trainer: Any) -> list[list[float]]:
