@@ -209,7 +209,7 @@ def test_an_object_pressed_into_the_clutter_does_not_throw_the_arm():
     """A SERL policy's episode (plug, default cell, its reset seed and its 117 actions) in which
     the plug, a millimetre into a finger while the hand met the outlet plate, was pushed out at
     PhysX's unbounded depenetration speed: 358 N, a 3.5 cm jump and a 1.37 rad twist in one
-    step, then 10 cm outside the safety box. With the robot's links capped at
+    step, then 7 cm beyond the safety box. With the robot's links capped at
     ``HoldingTask.max_depenetration_velocity`` the arm stays as the impedance holds it."""
     data = np.load(Path(__file__).parent / "data" / "plug_clutter_blowup_actions.npz")
     env = benchmark.make_env("plug_insertion")

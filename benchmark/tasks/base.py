@@ -138,7 +138,7 @@ class HoldingTask(BaseEnv):
     # How fast PhysX may push the robot's links (the held object is one) out of a penetration.
     # Its default is unbounded (1e32 m/s): a plug pressed a millimetre into a finger while the
     # hand met the clutter was thrown out within a substep and the arm with it — 358 N, 3.5 cm
-    # and a 1.37 rad twist in one control step, then 10 cm outside the safety box (measured in
+    # and a 1.37 rad twist in one control step, then 7 cm beyond the safety box (measured in
     # a SERL run's replayed episode; twists over 0.1 rad, up to 1.45 rad, were in the replay
     # buffers of 15 of 17 plug and USB training runs). Replaying that run's 17 episodes'
     # actions, the largest twist was 0.148 rad at 1 m/s and 0.058 rad at 0.2 m/s: twice the
