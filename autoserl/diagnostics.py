@@ -71,7 +71,8 @@ class CriticCheck:
         return_mean: their mean discounted return-to-go.
         policy_margin: mean ``Q(s, π(s)) − Q(s, a)`` over the same transitions (``π`` the
             deterministic policy).
-        start_states: episode first states checked against the reachability bound.
+        start_states: episode first states (checked against the reachability bound when a
+            goal and a step are given).
         start_q_mean: mean ``Q(s₀, π(s₀))`` there.
         start_return_mean: the discounted return those episodes got (terminated ones only).
         start_bound_mean: mean bound ``γ^(k−1)`` there.
@@ -144,21 +145,23 @@ def check_critic(agent: SACAgent, replay: ReplayBuffer, goal_position: np.ndarra
     if not replay.full and len(done):
         starts = np.concatenate([[0], starts])  # the oldest transition opened the first episode
     start_q = start_return = start_bound = over = nan
+    if len(starts):
+        start_q = float(q_pi[starts].mean())
+        finished = starts[exact[starts]]
+        start_return = float(returns[finished].mean()) if len(finished) else nan
     if goal_position is not None and step and len(starts):
         positions = arrays["obs/" + pose_key][starts, :3].astype(np.float64)
         dist = np.linalg.norm(positions - np.asarray(goal_position, dtype=np.float64)[:3], axis=1)
         k = np.floor(np.maximum(0.0, dist - slack) / float(step))
         bound = gamma ** np.maximum(k - 1.0, 0.0)
-        start_q, start_bound = float(q_pi[starts].mean()), float(bound.mean())
+        start_bound = float(bound.mean())
         over = float((q_pi[starts] > bound).mean())
-        finished = starts[exact[starts]]
-        start_return = float(returns[finished].mean()) if len(finished) else nan
     return CriticCheck(
         transitions=int(calib),
         q_mean=float(q_data[exact].mean()) if calib else nan,
         return_mean=float(returns[exact].mean()) if calib else nan,
         policy_margin=float((q_pi - q_data)[exact].mean()) if calib else nan,
-        start_states=int(len(starts)) if goal_position is not None and step else 0,
+        start_states=int(len(starts)),
         start_q_mean=start_q, start_return_mean=start_return, start_bound_mean=start_bound,
         start_over_bound=over)
 
