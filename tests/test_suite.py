@@ -163,6 +163,23 @@ def test_processes_and_ray_give_the_same_records_and_nothing_runs_twice(suite_fi
         assert stable(load_record(on_ray, s)) == stable(records[s.key]), s.name
 
 
+def test_a_finished_run_recorded_by_other_code_is_kept_and_named(suite_file, tmp_path,
+                                                                 local_results, caplog):
+    suite = load_suite(suite_file)
+    specs = suite.runs(suite.select(["all"]))
+    results = tmp_path / "results"
+    shutil.copytree(local_results, results)
+    record_file = run_dir(results, specs[0]) / RECORD
+    record = json.loads(record_file.read_text())
+    record["code_version"] = "0123456789ab"
+    record_file.write_text(json.dumps(record))
+    with caplog.at_level("WARNING", logger="benchmark.suite.runner"):
+        status = run_suite(specs, results, jobs=1, progress=False)
+    assert status.done == [] and len(status.skipped) == len(specs)
+    warned = [r.getMessage() for r in caplog.records if "0123456789ab" in r.getMessage()]
+    assert len(warned) == 1 and "1 finished run(s)" in warned[0] and specs[0].name in warned[0]
+
+
 def test_killing_the_suite_repeats_no_finished_run(suite_file, tmp_path):
     results = tmp_path / "results"
     cmd = [str(BIN / "autoserl-bench"), "run", "all", "--file", str(suite_file), "--results",

@@ -208,11 +208,22 @@ def run_suite(specs: list[RunSpec], results: str | Path, jobs: int = 1,
     results = Path(results)
     status = SuiteStatus()
     pending = []
+    other_code: dict[str, list[str]] = {}
+    current = code_version()
     for spec in specs:
-        if load_record(results, spec) is not None:
-            status.skipped.append(spec.name)
-        else:
+        record = load_record(results, spec)
+        if record is None:
             pending.append(spec)
+            continue
+        status.skipped.append(spec.name)
+        if record.get("code_version") != current:
+            other_code.setdefault(str(record.get("code_version")), []).append(spec.name)
+    for version, names in other_code.items():
+        # A run's key holds its settings, not the code: a finished run counts as done even
+        # when the physics or the learner changed since. Say so rather than mix silently.
+        log.warning("%d finished run(s) in %s were recorded by code %s, not %s (e.g. %s); they "
+                    "are kept — use a fresh --results folder to rerun them with this code",
+                    len(names), results, version, current, names[0])
     bar = _progress(len(specs), len(status.skipped)) if progress else None
 
     def finished(spec: RunSpec, record: dict | None, error: str | None) -> None:
