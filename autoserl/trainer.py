@@ -71,11 +71,12 @@ class TrainConfig:
         progress: show a progress bar.
         async_learner: run the learner in a background thread while the env steps (SERL's
             actor/learner split inside one process): the env never waits for an update, which
-            is what a 10 Hz robot needs. It does not speed up a simulated run: the env thread
-            holds the interpreter and the learner starves (README: 291 s against 243 s for
-            the synchronous loop on 2 CPUs). The actor acts with a copy of the policy
-            refreshed every ``sync_every`` steps. Not bit-for-bit reproducible; the default
-            synchronous loop is.
+            is what a 10 Hz robot needs. It does not speed up a simulated run: the two threads
+            share one interpreter lock and the learner keeps under half its rate
+            (``python -m benchmark.speed_concurrency``; a plug run took 291 s against the
+            synchronous loop's 243 s on 2 CPUs, README). The actor acts with a copy of the
+            policy refreshed every ``sync_every`` steps. Not bit-for-bit reproducible; the
+            default synchronous loop is.
         sync_every: env steps between policy refreshes in ``async_learner`` mode (SERL: 50).
         learner_threads: torch threads of the learner (0 keeps torch's default).
         ray_address: run the learner in a separate process on Ray — an existing cluster's
