@@ -27,7 +27,11 @@ import numpy as np
 
 from autoserl.learner import MixedSampler, SACAgent
 
-__all__ = ["Learner", "ThreadLearner", "UpdateLoop"]
+__all__ = ["LEARNER_SWITCH_INTERVAL", "Learner", "ThreadLearner", "UpdateLoop"]
+
+#: Interpreter switch interval (s) while the learner thread runs: shorter GIL hand-offs, since
+#: each torch op the learner issues needs the interpreter back.
+LEARNER_SWITCH_INTERVAL = 0.0005
 
 
 class Learner(Protocol):
@@ -82,9 +86,8 @@ class UpdateLoop:
         return max(0, self.env_steps - self.learning_starts) * self.updates_per_step
 
     def start(self) -> None:
-        # Shorter GIL hand-offs: each torch op the learner issues needs the interpreter back.
         self._switch_interval = sys.getswitchinterval()
-        sys.setswitchinterval(min(self._switch_interval, 0.0005))
+        sys.setswitchinterval(min(self._switch_interval, LEARNER_SWITCH_INTERVAL))
         self._thread.start()
 
     @property

@@ -7,7 +7,7 @@ for ``--seconds`` each:
 * ``learner``: learner steps per second (``critic_actor_ratio`` SAC updates each, batch 256,
   half demo, half replay), at ``--threads`` torch threads;
 * ``together``: both in two threads of one process, as ``--async-learner`` runs them (with its
-  0.5 ms interpreter switch interval).
+  interpreter switch interval, ``LEARNER_SWITCH_INTERVAL``).
 
 If the two overlapped, ``together`` would keep both rates; the fraction of each rate it keeps
 says how much they serialize. The synchronous loop's rate is ``1 / (1/env + 1/learner)`` env
@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from autoserl import tasks
+from autoserl.actor_learner import LEARNER_SWITCH_INTERVAL
 from autoserl.learner import MixedSampler, SACConfig
 from autoserl.trainer import Trainer
 
@@ -75,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         env_rate(trainer, args.seconds, alone)
         learner_rate(trainer, sampler, args.seconds, alone)
         previous = sys.getswitchinterval()
-        sys.setswitchinterval(0.0005)
+        sys.setswitchinterval(min(previous, LEARNER_SWITCH_INTERVAL))  # as the learner thread does
         together: dict = {}
         threads = [threading.Thread(target=env_rate, args=(trainer, args.seconds, together)),
                    threading.Thread(target=learner_rate,
