@@ -331,7 +331,12 @@ class Trainer:
             raise ValueError("the evaluation env must not carry the intervention wrapper")
         screen = None if final or not self.config.eval_screen else self.config.eval_screen
         return evaluate(self.policy, self.eval_env, self.config.eval_episodes,
-                        seed=self.config.seed + 10_000 + len(self.evaluations), screen=screen)
+                        seed=self.evaluation_seed(len(self.evaluations)), screen=screen)
+
+    def evaluation_seed(self, index: int) -> int:
+        """The reset seed of the run's ``index``-th evaluation (0 the first): each evaluation
+        plays fresh episodes, and any of them can be replayed later."""
+        return self.config.seed + 10_000 + index
 
     def run(self) -> TrainResult:
         """Train until ``total_steps`` env steps.

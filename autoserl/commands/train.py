@@ -254,6 +254,33 @@ def check_critic_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def takeover_command(args: argparse.Namespace) -> int:
+    from autoserl.takeover import takeover_profile
+
+    trainer, config = _trainer_at_checkpoint(Path(args.run_dir))
+    demo = trainer.demos[0]
+    # the last evaluation's episodes: index 0 replays its first ones
+    seed = trainer.evaluation_seed(max(len(trainer.evaluations) - 1, 0))
+    from tqdm import tqdm
+
+    with tqdm(unit="episode", desc="takeover", dynamic_ncols=True,
+              disable=args.no_progress) as bar:
+        def advance(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+        points = takeover_profile(trainer.policy, trainer.eval_env, demo, args.indices,
+                                  args.episodes, seed=seed, progress=advance)
+    print(f"takeover profile of {args.run_dir} ({config['task']}, {config['method']}, step "
+          f"{trainer.step}; demo of {len(demo.actions)} actions, recover points "
+          f"{demo.recover_points[0]} and {demo.recover_points[1]}):")
+    for point in points:
+        print(f"  {point}")
+    if args.json:
+        Path(args.json).write_text(json.dumps([p.to_dict() for p in points], indent=2))
+    return 0
+
+
 def plot_curves(args: argparse.Namespace) -> int:
     from autoserl.plots import plot_run
 
@@ -307,6 +334,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("run_dir", help="a run directory written by `autoserl train`")
     c.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
     c.set_defaults(func=check_critic_command)
+
+    to = sub.add_parser(
+        "takeover", help="the policy's success when it takes over along the demo",
+        description=("Replays the demo's first k actions open loop from the evaluation's resets, "
+                     "then lets the run's policy act (interventions off) until success or the "
+                     "episode's end, for each k; the same episodes with zero actions after the "
+                     "replay are the control. Shows which stretch of the task the policy has "
+                     "learned. See autoserl.takeover."))
+    to.add_argument("run_dir", help="a run directory written by `autoserl train`")
+    to.add_argument("--indices", type=int, nargs="+", metavar="K",
+                    help="demo indices to hand over at (default: 0, rp0/2, rp0, "
+                         "(rp0+rp1)/2, rp1)")
+    to.add_argument("--episodes", type=int, default=20, help="episodes per index (default 20)")
+    to.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
+    to.add_argument("--no-progress", action="store_true", help="no progress bar")
+    to.set_defaults(func=takeover_command)
 
     pl = sub.add_parser("plot", help="plot a run's success and intervention curves (PNG)")
     pl.add_argument("run_dir", help="a run directory written by `autoserl train`")
