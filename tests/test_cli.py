@@ -17,13 +17,29 @@ def run(*args):
 def test_interventions_table_and_plot(tmp_path):
     out = run("autoserl-bench", "interventions", "--plot", str(tmp_path / "iv.png"))
     assert out.returncode == 0, out.stderr
-    lines = [line for line in out.stdout.splitlines() if line.startswith("push down, 3 mm off")]
-    by_setting = {line[24:37].strip(): line.split()[-5:] for line in lines}
-    assert by_setting["autoserl"][0] == "yes"  # recovery frees the jam
-    assert by_setting["no recovery"][0] == "no"
-    assert by_setting["off"][0] == "no"
-    assert len(lines) == 4  # one row per setting
+    def rows(policy):
+        lines = [line for line in out.stdout.splitlines() if line.startswith(policy)]
+        assert len(lines) == 4  # one row per setting
+        return {line[24:37].strip(): line.split()[-5:] for line in lines}
+
+    jam = rows("push down, 3 mm off")
+    assert jam["autoserl"][0] == "1/1"  # recovery frees the jam
+    assert jam["no recovery"][0] == "0/1"
+    assert jam["off"][0] == "0/1"
+    # a policy that can only push in at the end is carried there by the interventions
+    end = rows("last push only")
+    assert end["autoserl"][0] == "1/1" and end["off"][0] == "0/1"
     assert (tmp_path / "iv.png").stat().st_size > 10_000
+
+
+def test_interventions_rows_play_the_episodes_asked_for():
+    out = run("autoserl-bench", "interventions", "--episodes", "2")
+    assert out.returncode == 0, out.stderr
+    assert "each row: 2 episodes" in out.stdout
+    row = next(line for line in out.stdout.splitlines() if line.startswith("standing still"))
+    assert row.split()[3] in {"0/2", "1/2", "2/2"}
+    out = run("autoserl-bench", "interventions", "--episodes", "0")
+    assert out.returncode != 0 and "--episodes must be >= 1" in out.stderr
 
 
 def test_demo_info_and_errors(tmp_path):

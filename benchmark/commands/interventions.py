@@ -3,7 +3,13 @@
 Scripted policies stand in for a learner at its worst (standing still, pushing into a jam,
 drifting away, acting at random) and the table shows what each intervention setting does about
 them, on the kinematic stand-in cell (no physics engine; the default) or on simulated tasks
-(``--task plug_insertion usb_insertion``, with the task's OMPL planner).
+(``--task plug_insertion usb_insertion``, with the task's OMPL planner). One more stands in for a
+learner that knows only the end of the task ("last push only": straight down once within 8 mm
+above and 2 mm beside the demo's final pose, else still): what it wins is what the interventions
+do for a policy that never learned the approach.
+
+``--episodes N`` plays each row from N resets (seeds ``--seed`` … ``--seed + N − 1``): on a
+simulated task each reset is perturbed, so one episode is one sample.
 """
 
 from __future__ import annotations
@@ -27,6 +33,17 @@ class Scenario:
     start_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
+def _last_push_only(demo, above: float = 0.008, beside: float = 0.002) -> Policy:
+    goal = demo.tcp_poses[-1, :3]
+    zero, down = np.zeros(6, dtype=np.float32), np.array([0, 0, -0.5, 0, 0, 0], np.float32)
+
+    def policy(t: int, obs: dict, rng: np.random.Generator) -> np.ndarray:
+        p = obs["state"]["tcp_pose"][:3]
+        near = np.linalg.norm(p[:2] - goal[:2]) < beside and p[2] < goal[2] + above
+        return down if near else zero
+    return policy
+
+
 def scenarios(demo) -> list[Scenario]:
     zero = np.zeros(6, dtype=np.float32)
     return [
@@ -38,6 +55,7 @@ def scenarios(demo) -> list[Scenario]:
                  (0.003, 0.0, 0.0)),
         Scenario("drifting away (+x)", lambda t, o, r: np.array([0.3, 0, 0, 0, 0, 0])),
         Scenario("random", lambda t, o, r: r.uniform(-1, 1, 6)),
+        Scenario("last push only", _last_push_only(demo)),
     ]
 
 
@@ -68,6 +86,9 @@ def rollout(env, demo, scenario: Scenario, config: InterventionConfig | None, se
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.episodes < 1:
+        raise SystemExit(f"autoserl-bench interventions: --episodes must be >= 1, "
+                         f"got {args.episodes}")
     for i, task in enumerate(args.task):
         demo = tasks.load_demo(task)
         env = tasks.make_env(task, seed=args.seed)
@@ -77,6 +98,10 @@ def run(args: argparse.Namespace) -> int:
                   f"th1={InterventionConfig.th1} th2={InterventionConfig.th2} "
                   f"l_stag={InterventionConfig.l_stag}, planner "
                   f"{type(planner).__name__ if planner else 'straight path'}")
+            if args.episodes > 1:
+                print(f"each row: {args.episodes} episodes (reset seeds {args.seed}…"
+                      f"{args.seed + args.episodes - 1}); steps, window, recovery and "
+                      f"recoveries are means")
             header = f"{'policy':<24}{'setting':<13}{'success':>8}{'steps':>7}{'window':>8}" \
                      f"{'recovery':>9}{'recoveries':>11}"
             print(header)
@@ -84,11 +109,15 @@ def run(args: argparse.Namespace) -> int:
             results = {}
             for scenario in scenarios(demo):
                 for setting, config in SETTINGS.items():
-                    r = rollout(env, demo, scenario, config, args.seed, planner)
-                    results[(scenario.name, setting)] = r
-                    print(f"{scenario.name:<24}{setting:<13}"
-                          f"{'yes' if r['success'] else 'no':>8}{r['steps']:>7}{r['window']:>8}"
-                          f"{r['recovery']:>9}{r['recoveries']:>11}")
+                    runs = [rollout(env, demo, scenario, config, args.seed + k, planner)
+                            for k in range(args.episodes)]
+                    results[(scenario.name, setting)] = runs[0]  # the plot's trace
+                    wins = sum(r["success"] for r in runs)
+                    mean = {key: np.mean([r[key] for r in runs])
+                            for key in ("steps", "window", "recovery", "recoveries")}
+                    print(f"{scenario.name:<24}{setting:<13}{f'{wins}/{len(runs)}':>8}"
+                          f"{mean['steps']:>7.0f}{mean['window']:>8.0f}{mean['recovery']:>9.0f}"
+                          f"{mean['recoveries']:>11.1f}")
         finally:
             if planner is not None:
                 planner.close()
@@ -135,5 +164,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--task", nargs="+", default=["kinematic_insertion"],
                    help="tasks to run on (default: the kinematic cell)")
     p.add_argument("--seed", type=int, default=40, help="seed of the resets and the random policy")
+    p.add_argument("--episodes", type=int, default=1,
+                   help="episodes per row, from consecutive reset seeds (default 1)")
     p.add_argument("--plot", metavar="PNG", help="save x–z traces coloured by intervention kind")
     p.set_defaults(func=run)
