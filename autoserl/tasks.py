@@ -3,7 +3,9 @@
 A provider is a module registered under the ``autoserl.tasks`` entry-point group (see
 ``pyproject.toml``) exposing ``TASKS`` (names), ``make_env(task, obs_mode="state", seed=None,
 **options)`` and ``load_demo(task)``; optionally ``record_demos(task, n, seed)`` for methods that
-start from several demonstrations, and ``make_planner(task, env)`` for the intervention moves.
+start from several demonstrations, ``make_planner(task, env)`` for the intervention moves, and
+``make_eval_env(task, **kwargs)`` for an evaluation env whose episodes depend only on their
+reset seeds and the policy (when ``make_env``'s do not).
 The simulated benchmark and the kinematic cell register themselves this way, so the library
 never imports them (DESIGN.md: nothing in ``autoserl/`` imports ``benchmark/`` or ``real/``).
 """
@@ -44,6 +46,14 @@ def provider(task: str) -> ModuleType:
 
 def make_env(task: str, **kwargs: Any):
     return provider(task).make_env(task, **kwargs)
+
+
+def make_eval_env(task: str, **kwargs: Any):
+    """The env to evaluate on: ``provider.make_eval_env`` where the provider has one (an env
+    whose episodes depend only on their reset seeds, so an evaluation can be repeated from a
+    checkpoint), else ``make_env``."""
+    factory = getattr(provider(task), "make_eval_env", None)
+    return factory(task, **kwargs) if factory is not None else make_env(task, **kwargs)
 
 
 def load_demo(task: str, obs_mode: str = "state"):

@@ -7,7 +7,7 @@ seconds to import).
 
 from __future__ import annotations
 
-__all__ = ["TASKS", "load_demo", "make_env", "make_planner", "scene_description"]
+__all__ = ["TASKS", "load_demo", "make_env", "make_eval_env", "make_planner", "scene_description"]
 
 
 def __getattr__(name: str):

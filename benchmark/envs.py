@@ -20,7 +20,7 @@ from autoserl.demo import Demonstration
 from benchmark.demos import demo_path
 from benchmark.tasks import TASK_CLASSES, task_class
 
-__all__ = ["TASKS", "load_demo", "make_env", "record_demos", "scene_description"]
+__all__ = ["TASKS", "load_demo", "make_env", "make_eval_env", "record_demos", "scene_description"]
 
 #: The tasks ``make_env`` builds, in DESIGN.md's order.
 TASKS: tuple[str, ...] = tuple(TASK_CLASSES)
@@ -90,6 +90,18 @@ def make_env(task: str, obs_mode: str = "state", seed: int | None = None,
         return InsertionEnv(cls, obs_mode=obs_mode, seed=seed, **options)
     except TypeError as exc:
         raise ValueError(f"make_env({task!r}): {exc}") from None
+
+
+def make_eval_env(task: str, obs_mode: str = "state", seed: int | None = None,
+                  **options: Any) -> gym.Env:
+    """:func:`make_env` with ``deterministic_resets=True`` unless ``options`` say otherwise: the
+    PhysX scene is rebuilt at every reset, so an evaluation episode depends only on its reset
+    seed and the policy, not on the episodes played before it or on another env stepping in
+    the same process. Measured on plug insertion: one policy on the same 50 reset seeds scored
+    20/50 in its training run's final evaluation and 11/50 evaluated again from the checkpoint,
+    on envs built without it. The rebuild costs about 0.2 s a reset."""
+    options.setdefault("deterministic_resets", True)
+    return make_env(task, obs_mode=obs_mode, seed=seed, **options)
 
 
 def load_demo(task: str, obs_mode: str = "state") -> Demonstration:

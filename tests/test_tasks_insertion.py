@@ -163,6 +163,51 @@ def test_demo_replays_to_success_deterministically(task, demo):
     assert first.penetration.max() < PENETRATION_LIMIT
 
 
+def _open_loop_end(env, demo, seed: int, steps: int | None = None) -> np.ndarray:
+    env.reset(seed=seed)
+    for action in demo.actions[:steps]:
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    return np.concatenate([obs["state"]["tcp_pose"], obs["state"]["tcp_wrench"]])
+
+
+def test_an_evaluation_episode_depends_only_on_its_seed(task, demo):
+    """``make_eval_env``: the same seed and actions give the same episode whatever ran before
+    it, in this env or in another of the same process. (With ``make_env`` the second replay
+    below ends up to 0.47 apart in its readings: PhysX's contact bookkeeping of the first
+    episode carries over, and a closed-loop policy's outcomes in contact then differ.)"""
+    evaluation = benchmark.make_eval_env(task)
+    other = None
+    try:
+        first = _open_loop_end(evaluation, demo, seed=111)
+        other = benchmark.make_env(task)
+        np.testing.assert_array_equal(_open_loop_end(evaluation, demo, seed=111), first)
+        _open_loop_end(other, demo, seed=9, steps=40)
+        np.testing.assert_array_equal(_open_loop_end(evaluation, demo, seed=111), first)
+    finally:
+        evaluation.close()
+        if other is not None:
+            other.close()
+
+
+def test_runs_evaluate_on_an_env_that_rebuilds_its_scene_at_every_reset(tmp_path):
+    from autoserl import tasks
+    from autoserl.commands.train import build_trainer, make_run_config
+    from benchmark.kinematic import KinematicInsertionEnv
+
+    # a provider without make_eval_env evaluates on make_env's env
+    assert isinstance(tasks.make_eval_env("kinematic_insertion"), KinematicInsertionEnv)
+    config = make_run_config("plug_insertion", "serl", sac={"compile": False})
+    trainer = build_trainer(config, tmp_path, progress=False)
+    try:
+        assert trainer.eval_env.deterministic_resets  # evaluations repeat from a checkpoint
+        assert not trainer.env.deterministic_resets  # training keeps the fast reset
+    finally:
+        trainer.env.close()
+        trainer.eval_env.close()
+
+
 def test_recover_points_bracket_the_engagement(demo):
     depth = np.asarray(demo.metadata["insertion_depth"])
     force = np.asarray(demo.metadata["contact_force"])

@@ -191,7 +191,7 @@ def build_trainer(config: dict, run_dir: Path, progress: bool = True,
                                    obs_mode=config["obs_mode"])
     env_kwargs = {"obs_mode": config["obs_mode"], **config["env_options"]}
     env = tasks.make_env(task, **env_kwargs)
-    eval_env = tasks.make_env(task, **env_kwargs)
+    eval_env = tasks.make_eval_env(task, **env_kwargs)
     planner = None
     if iv is not None and config.get("planner", "task") == "task":
         planner = tasks.make_planner(task, env)

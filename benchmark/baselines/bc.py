@@ -81,7 +81,7 @@ def evaluate_agent(agent: SACAgent, env, spec: RunSpec, env_steps: int) -> list[
 
 def run_bc(spec: RunSpec, directory: Path, demo_files: Sequence[str] = ()) -> dict:
     env_options = spec.settings["env_options"]
-    env = tasks.make_env(spec.task, **env_options)
+    env = tasks.make_eval_env(spec.task, **env_options)  # BC only evaluates on it
     demos = ([Demonstration.load(p) for p in demo_files] if demo_files
              else tasks.record_demos(spec.task, spec.num_demos, spec.seed))
     agent, data = make_agent(env, demos, spec.seed, spec.settings["sac"])

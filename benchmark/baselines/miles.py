@@ -84,8 +84,10 @@ def run_miles(spec: RunSpec, directory: Path) -> dict:
         data.add(*transition)
     losses = fit_bc(agent, data, bc_config(spec))
     torch.save(agent.actor.state_dict(), directory / "miles_actor.pt")
+    eval_env = tasks.make_eval_env(spec.task, **spec.settings["env_options"])
     return {"env_steps": spec.steps, "episodes": 0, "terminated_at_step": None,
             "return_transitions": len(returns),
-            "evaluations": evaluate_agent(agent, env, spec, spec.steps), "episode_curve": [],
+            "evaluations": evaluate_agent(agent, eval_env, spec, spec.steps),
+            "episode_curve": [],
             "bc_losses": losses, "trajectory": None,
             "demo_positions": demos[0].positions.tolist()}
