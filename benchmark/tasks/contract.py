@@ -47,7 +47,8 @@ Determinism: a fresh env and a seed reproduce an episode exactly (the shipped de
 bit-for-bit in the cell they were recorded in, ``imperfections="legacy"``). Later episodes of
 the same env depend on PhysX's contact bookkeeping left by the earlier ones — a run is
 reproducible as a whole, an episode alone only with
-``deterministic_resets=True`` (the scene is rebuilt at each reset, +0.2 s).
+``deterministic_resets=True`` (the scene is rebuilt at each reset, +0.2 s). Evaluations use it
+(``benchmark.make_eval_env``), so a checkpoint's evaluation repeats exactly.
 
 Interventions: a straight full-speed move toward ``rp0`` reaches ``th1`` still moving and a
 millimetre off sideways — more than the 0.5 mm clearance — so the recovery's move to ``rp0``
