@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
 #: A lab config (``autoserl train --robot``) for a Franka plug cell, run with ``--sim``.
@@ -37,3 +41,16 @@ def write_cell(tmp_path):
         return path
 
     return write
+
+
+@pytest.fixture(scope="session")
+def kinematic_run(tmp_path_factory) -> Path:
+    """A finished 300-step ``autoserl train`` run on the kinematic cell, trained once through
+    the installed command for the tests that only read its checkpoint."""
+    run = tmp_path_factory.mktemp("kinematic") / "run"
+    subprocess.run([str(Path(sys.executable).parent / "autoserl"), "train", "--task",
+                    "kinematic_insertion", "--run-dir", str(run), "--steps", "300",
+                    "--eval-every", "0", "--learning-starts", "50", "--sac-batch-size", "32",
+                    "--no-sac-compile", "--no-progress"],
+                   check=True, capture_output=True, timeout=600)
+    return run

@@ -72,13 +72,8 @@ def test_a_critic_set_to_a_constant_is_measured_against_the_returns(tmp_path, va
     assert check.start_over_bound == (1.0 if over else 0.0)
 
 
-def test_autoserl_critic_reports_a_runs_checkpoint(tmp_path):
-    run = tmp_path / "run"
-    subprocess.run([str(BIN / "autoserl"), "train", "--task", "kinematic_insertion", "--run-dir",
-                    str(run), "--steps", "300", "--eval-every", "0", "--learning-starts", "50",
-                    "--sac-batch-size", "32", "--no-sac-compile", "--no-progress"],
-                   check=True, capture_output=True, timeout=600)
-    out = subprocess.run([str(BIN / "autoserl"), "critic", str(run), "--json",
+def test_autoserl_critic_reports_a_runs_checkpoint(tmp_path, kinematic_run):
+    out = subprocess.run([str(BIN / "autoserl"), "critic", str(kinematic_run), "--json",
                           str(tmp_path / "critic.json")], capture_output=True, text=True,
                          timeout=600)
     assert out.returncode == 0, out.stderr

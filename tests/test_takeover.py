@@ -56,14 +56,9 @@ def test_an_index_outside_the_demo_is_refused_with_its_range(indices):
         takeover_profile(_finisher, KinematicInsertionEnv(), demo, indices=indices)
 
 
-def test_autoserl_takeover_reports_a_runs_checkpoint(tmp_path):
-    run = tmp_path / "run"
-    subprocess.run([str(BIN / "autoserl"), "train", "--task", "kinematic_insertion", "--run-dir",
-                    str(run), "--steps", "300", "--eval-every", "0", "--learning-starts", "50",
-                    "--sac-batch-size", "32", "--no-sac-compile", "--no-progress"],
-                   check=True, capture_output=True, timeout=600)
-    out = subprocess.run([str(BIN / "autoserl"), "takeover", str(run), "--indices", "0", "5",
-                          "--episodes", "1", "--json", str(tmp_path / "takeover.json")],
+def test_autoserl_takeover_reports_a_runs_checkpoint(tmp_path, kinematic_run):
+    out = subprocess.run([str(BIN / "autoserl"), "takeover", str(kinematic_run), "--indices",
+                          "0", "5", "--episodes", "1", "--json", str(tmp_path / "takeover.json")],
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     assert "from demo index   0: " in out.stdout and "from demo index   5: " in out.stdout
