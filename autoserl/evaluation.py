@@ -71,6 +71,14 @@ def episode_seed(seed: int, episode: int) -> int:
     return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
 
 
+def require_no_intervention(env: Any, what: str) -> None:
+    """Raise if ``env`` is an enabled :class:`~autoserl.intervention.InterventionWrapper`:
+    ``what`` (an evaluation, a takeover profile) measures the policy alone."""
+    if getattr(env, "enabled", False) and hasattr(env, "controller"):
+        raise ValueError(f"{what} must not intervene: pass the unwrapped env or a wrapper "
+                         f"with enabled=False")
+
+
 def evaluate(
     policy: Callable[[Any], np.ndarray],
     env: Any,
@@ -95,9 +103,7 @@ def evaluate(
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if screen is not None and not 1 <= screen <= episodes:
         raise ValueError(f"screen must be between 1 and episodes ({episodes}), got {screen}")
-    if getattr(env, "enabled", False) and hasattr(env, "controller"):
-        raise ValueError("evaluation must not intervene: pass the unwrapped env or a wrapper "
-                         "with enabled=False")
+    require_no_intervention(env, "evaluation")
     result = EvalResult(0, episodes)
     for ep in range(episodes):
         obs, _ = env.reset(seed=episode_seed(seed, ep))

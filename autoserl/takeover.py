@@ -23,7 +23,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from autoserl.demo import Demonstration
-from autoserl.evaluation import episode_seed
+from autoserl.evaluation import episode_seed, require_no_intervention
 
 __all__ = ["TakeoverPoint", "default_takeover_indices", "takeover_profile"]
 
@@ -102,8 +102,7 @@ def takeover_profile(
     ``progress(done, total)`` is called after each episode."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    if getattr(env, "enabled", False) and hasattr(env, "controller"):
-        raise ValueError("a takeover profile must not intervene: pass the unwrapped env")
+    require_no_intervention(env, "a takeover profile")
     n = len(demo.actions)
     indices = default_takeover_indices(demo) if indices is None else [int(k) for k in indices]
     bad = [k for k in indices if not 0 <= k <= n]

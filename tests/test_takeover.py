@@ -56,6 +56,15 @@ def test_an_index_outside_the_demo_is_refused_with_its_range(indices):
         takeover_profile(_finisher, KinematicInsertionEnv(), demo, indices=indices)
 
 
+def test_an_intervening_env_is_refused():
+    from autoserl.intervention import AutoIntervention, InterventionWrapper
+
+    demo = record_demo()
+    env = InterventionWrapper(KinematicInsertionEnv(), AutoIntervention(demo))
+    with pytest.raises(ValueError, match="a takeover profile must not intervene"):
+        takeover_profile(_finisher, env, demo)
+
+
 def test_autoserl_takeover_reports_a_runs_checkpoint(tmp_path, kinematic_run):
     out = subprocess.run([str(BIN / "autoserl"), "takeover", str(kinematic_run), "--indices",
                           "0", "5", "--episodes", "1", "--json", str(tmp_path / "takeover.json")],

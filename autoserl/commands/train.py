@@ -255,14 +255,14 @@ def check_critic_command(args: argparse.Namespace) -> int:
 
 
 def takeover_command(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
     from autoserl.takeover import takeover_profile
 
     trainer, config = _trainer_at_checkpoint(Path(args.run_dir))
     demo = trainer.demos[0]
     # the last evaluation's episodes: index 0 replays its first ones
     seed = trainer.evaluation_seed(max(len(trainer.evaluations) - 1, 0))
-    from tqdm import tqdm
-
     with tqdm(unit="episode", desc="takeover", dynamic_ncols=True,
               disable=args.no_progress) as bar:
         def advance(done: int, total: int) -> None:
