@@ -11,6 +11,12 @@ import numpy as np
 SATURATED = 0.95
 
 
+def finite_mean(values: list[float]) -> float:
+    """Mean of the finite values (NaN marks an env that does not report one); NaN if none."""
+    finite = [v for v in values if np.isfinite(v)]
+    return float(np.mean(finite)) if finite else float("nan")
+
+
 @dataclass
 class EvalResult:
     """Outcome of an evaluation: ``successes`` of ``episodes``, with per-episode details."""
@@ -39,8 +45,7 @@ class EvalResult:
 
     @property
     def mean_final_progress(self) -> float:
-        values = [v for v in self.final_progress if np.isfinite(v)]
-        return float(np.mean(values)) if values else float("nan")
+        return finite_mean(self.final_progress)
 
     @property
     def mean_box_clipped(self) -> float:

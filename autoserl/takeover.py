@@ -23,7 +23,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from autoserl.demo import Demonstration
-from autoserl.evaluation import episode_seed, require_no_intervention
+from autoserl.evaluation import episode_seed, finite_mean, require_no_intervention
 
 __all__ = ["TakeoverPoint", "default_takeover_indices", "takeover_profile"]
 
@@ -42,8 +42,7 @@ class TakeoverPoint:
 
     @property
     def mean_final_progress(self) -> float:
-        values = [v for v in self.final_progress if np.isfinite(v)]
-        return float(np.mean(values)) if values else float("nan")
+        return finite_mean(self.final_progress)
 
     def to_dict(self) -> dict:
         return {"index": self.index, "episodes": self.episodes, "successes": self.successes,
