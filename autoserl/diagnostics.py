@@ -17,6 +17,12 @@ Also reported: how much the actor's action is preferred over the stored one, ``Q
 Q(s, a)`` — the margin an actor exploits when it climbs the critic's extrapolation rather than
 its data.
 
+A third check, :func:`check_demo_actions`, asks the critic about the one trajectory known to
+succeed: at the demonstration's own states, is the demo's action worth more than its reverse and
+than random actions, and how far does the policy's action depart from it (in size and
+direction)? A critic that cannot tell the demo's action from its reverse gives the actor nothing
+to follow.
+
 ``autoserl critic RUN`` prints these for a run's checkpoint.
 """
 
@@ -61,6 +67,11 @@ def discounted_returns(rewards: np.ndarray, terminated: np.ndarray, truncated: n
     return returns, exact
 
 
+def _json_numbers(check: Any) -> dict:
+    return {k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+            for k, v in asdict(check).items()}
+
+
 @dataclass(frozen=True)
 class CriticCheck:
     """What :func:`check_critic` measured (``nan`` where a part had no data).
@@ -91,8 +102,7 @@ class CriticCheck:
 
     def to_dict(self) -> dict:
         """The numbers, ``None`` for ``nan`` (valid JSON)."""
-        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v)
-                for k, v in asdict(self).items()}
+        return _json_numbers(self)
 
     def __str__(self) -> str:
         return (f"calibration on {self.transitions} transitions of finished episodes: "
@@ -164,6 +174,91 @@ def check_critic(agent: SACAgent, replay: ReplayBuffer, goal_position: np.ndarra
         start_states=int(len(starts)),
         start_q_mean=start_q, start_return_mean=start_return, start_bound_mean=start_bound,
         start_over_bound=over)
+
+
+@dataclass(frozen=True)
+class DemoActionCheck:
+    """What :func:`check_demo_actions` measured at a demonstration's states.
+
+    Attributes:
+        states: demo transitions checked.
+        q_demo: mean ``Q(s, a_demo)``.
+        q_policy: mean ``Q(s, π(s))`` (``π`` deterministic).
+        q_reversed: mean ``Q(s, −a_demo)``.
+        q_random: mean ``Q(s, a)`` over uniform random actions in ``[-1, 1]``.
+        demo_beats_reversed: fraction of states where ``Q(s, a_demo) > Q(s, −a_demo)``.
+        demo_beats_random: fraction where ``Q(s, a_demo)`` exceeds the random actions' mean.
+        translation_ratio: median ``‖π(s)[:3]‖ / ‖a_demo[:3]‖``, how much larger a move the
+            policy commands than the demo made there.
+        translation_cosine: mean cosine between ``π(s)[:3]`` and ``a_demo[:3]``.
+    """
+
+    states: int
+    q_demo: float
+    q_policy: float
+    q_reversed: float
+    q_random: float
+    demo_beats_reversed: float
+    demo_beats_random: float
+    translation_ratio: float
+    translation_cosine: float
+
+    def to_dict(self) -> dict:
+        """The numbers, ``None`` for ``nan`` (valid JSON)."""
+        return _json_numbers(self)
+
+    def __str__(self) -> str:
+        return (f"at the demo's {self.states} states: Q(s, a_demo) {self.q_demo:.3f}, "
+                f"Q(s, pi) {self.q_policy:.3f}, Q(s, -a_demo) {self.q_reversed:.3f}, "
+                f"Q(s, random a) {self.q_random:.3f}; the demo's action beats its reverse at "
+                f"{100 * self.demo_beats_reversed:.0f}% of them and random actions at "
+                f"{100 * self.demo_beats_random:.0f}%; the policy moves "
+                f"{self.translation_ratio:.1f}x as far as the demo (median), direction cosine "
+                f"{self.translation_cosine:+.2f}")
+
+
+@torch.no_grad()
+def check_demo_actions(agent: SACAgent, demo_arrays: dict, random_actions: int = 16,
+                       seed: int = 0) -> DemoActionCheck:
+    """Ask ``agent``'s critic about a demonstration's own transitions (``demo_arrays``, as
+    :meth:`ReplayBuffer.gather` returns them): see the module docstring. Q-values are the
+    ensemble mean."""
+    n = len(demo_arrays["actions"])
+    if n == 0:
+        raise ValueError("check_demo_actions needs at least one demo transition")
+    batch = to_batch(demo_arrays, agent.device)
+    features = agent.critic.encode(batch.observations)
+
+    def q(actions: torch.Tensor) -> np.ndarray:
+        return agent.critic.head(features, actions).mean(0).cpu().numpy().astype(np.float64)
+
+    demo_a = batch.actions
+    policy_a = agent.act_batch(batch.observations, deterministic=True)
+    rng = np.random.default_rng(seed)
+    q_random = np.mean([q(torch.as_tensor(rng.uniform(-1.0, 1.0, tuple(demo_a.shape)),
+                                          dtype=demo_a.dtype, device=demo_a.device))
+                        for _ in range(random_actions)], axis=0)
+    q_demo, q_reversed = q(demo_a), q(-demo_a)
+    d = demo_a[:, :3].cpu().numpy().astype(np.float64)
+    p = policy_a[:, :3].cpu().numpy().astype(np.float64)
+    d_norm, p_norm = np.linalg.norm(d, axis=1), np.linalg.norm(p, axis=1)
+    moving = d_norm > 1e-6  # a demo step that stood still has no direction to compare
+    ratio = float(np.median(p_norm[moving] / d_norm[moving])) if moving.any() else float("nan")
+    cosine = (float(((p * d).sum(1)[moving] / np.maximum(p_norm[moving] * d_norm[moving], 1e-12))
+                    .mean()) if moving.any() else float("nan"))
+    return DemoActionCheck(
+        states=n, q_demo=float(q_demo.mean()), q_policy=float(q(policy_a).mean()),
+        q_reversed=float(q_reversed.mean()), q_random=float(q_random.mean()),
+        demo_beats_reversed=float((q_demo > q_reversed).mean()),
+        demo_beats_random=float((q_demo > q_random).mean()),
+        translation_ratio=ratio, translation_cosine=cosine)
+
+
+def first_demo_arrays(trainer: Any) -> dict:
+    """The transitions of a trainer's first demonstration, read back from its demo buffer
+    (which keeps its demos first)."""
+    n = len(trainer.demos[0].actions)
+    return trainer.demo_buffer.gather(chronological_indices(trainer.demo_buffer)[:n])
 
 
 def check_trainer_critic(trainer: Any) -> CriticCheck:

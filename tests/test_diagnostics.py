@@ -1,5 +1,6 @@
-"""The critic check (``autoserl.diagnostics``, ``autoserl critic``): returns, ring order, and a
-critic known to over- or under-estimate caught as such."""
+"""The critic check (``autoserl.diagnostics``, ``autoserl critic``): returns, ring order, a
+critic known to over- or under-estimate caught as such, and the demo-action check on critics and
+policies whose answers are known."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ import numpy as np
 import pytest
 import torch
 
-from autoserl.diagnostics import check_critic, chronological_indices, discounted_returns
+from autoserl.diagnostics import (check_critic, check_demo_actions, chronological_indices,
+                                  discounted_returns, first_demo_arrays)
 from autoserl.intervention import InterventionConfig
 from autoserl.learner import SACConfig
 from autoserl.learner.buffers import ReplayBuffer
@@ -72,6 +74,51 @@ def test_a_critic_set_to_a_constant_is_measured_against_the_returns(tmp_path, va
     assert check.start_over_bound == (1.0 if over else 0.0)
 
 
+def test_the_demo_check_reads_the_first_demo_back_from_the_demo_buffer(tmp_path):
+    trainer = _collected(tmp_path)
+    arrays = first_demo_arrays(trainer)
+    demo = trainer.demos[0]
+    np.testing.assert_allclose(arrays["actions"], demo.actions, atol=1e-6)
+    assert arrays["rewards"][-1] == 1.0 and arrays["terminated"][-1] == 1.0
+
+
+def test_a_critic_that_wants_the_demo_action_is_read_as_such(tmp_path, monkeypatch):
+    trainer = _collected(tmp_path)
+    agent, arrays = trainer.agent, first_demo_arrays(trainer)
+    demo_a = torch.as_tensor(arrays["actions"])
+    # Q(s, a) = -||a - a_demo(s)||^2 for both critics; the policy doubles the demo's move
+    monkeypatch.setattr(agent.critic, "head",
+                        lambda features, a: -((a - demo_a) ** 2).sum(-1).expand(2, -1))
+    monkeypatch.setattr(agent, "act_batch", lambda obs, deterministic=False: 2.0 * demo_a)
+    check = check_demo_actions(agent, arrays)
+    moving = np.linalg.norm(arrays["actions"][:, :3], axis=1) > 1e-6
+    assert check.states == len(arrays["actions"]) and moving.any()
+    assert check.q_demo == pytest.approx(0.0, abs=1e-6)
+    assert check.q_policy == pytest.approx(-float((demo_a ** 2).sum(-1).mean()), rel=1e-5)
+    assert check.q_reversed < check.q_demo and check.q_random < check.q_demo
+    assert check.demo_beats_reversed == pytest.approx(float(
+        (np.abs(arrays["actions"]).sum(1) > 0).mean()))
+    assert check.demo_beats_random == 1.0
+    assert check.translation_ratio == pytest.approx(2.0, rel=1e-5)
+    assert check.translation_cosine == pytest.approx(1.0, abs=1e-5)
+
+
+def test_a_flat_critic_and_a_reversing_policy_are_read_as_such(tmp_path, monkeypatch):
+    trainer = _collected(tmp_path)
+    agent, arrays = trainer.agent, first_demo_arrays(trainer)
+    demo_a = torch.as_tensor(arrays["actions"])
+    with torch.no_grad():  # Q(s, a) = 0.5 everywhere
+        agent.critic.out.weight.zero_()
+        agent.critic.out.bias.fill_(0.5)
+    monkeypatch.setattr(agent, "act_batch", lambda obs, deterministic=False: -0.5 * demo_a)
+    check = check_demo_actions(agent, arrays)
+    for q in (check.q_demo, check.q_policy, check.q_reversed, check.q_random):
+        assert q == pytest.approx(0.5, abs=1e-5)
+    assert check.demo_beats_reversed == 0.0 and check.demo_beats_random == 0.0
+    assert check.translation_ratio == pytest.approx(0.5, rel=1e-5)
+    assert check.translation_cosine == pytest.approx(-1.0, abs=1e-5)
+
+
 def test_autoserl_critic_reports_a_runs_checkpoint(tmp_path, kinematic_run):
     out = subprocess.run([str(BIN / "autoserl"), "critic", str(kinematic_run), "--json",
                           str(tmp_path / "critic.json")], capture_output=True, text=True,
@@ -80,3 +127,8 @@ def test_autoserl_critic_reports_a_runs_checkpoint(tmp_path, kinematic_run):
     assert "at step 300" in out.stdout and "discounted return" in out.stdout
     numbers = json.loads((tmp_path / "critic.json").read_text())
     assert numbers["start_states"] >= 1 and np.isfinite(numbers["start_q_mean"])
+    assert "the demo's action beats its reverse" in out.stdout
+    demo_check = numbers["demo_actions"]
+    assert demo_check["states"] >= 1
+    assert 0.0 <= demo_check["demo_beats_reversed"] <= 1.0
+    assert demo_check["translation_ratio"] > 0.0

@@ -244,13 +244,15 @@ def evaluate_checkpoint(args: argparse.Namespace) -> int:
 
 
 def check_critic_command(args: argparse.Namespace) -> int:
-    from autoserl.diagnostics import check_trainer_critic
+    from autoserl.diagnostics import check_demo_actions, check_trainer_critic, first_demo_arrays
 
     trainer, _ = _trainer_at_checkpoint(Path(args.run_dir))
     result = check_trainer_critic(trainer)
-    print(f"critic of {args.run_dir} at step {trainer.step}:\n{result}")
+    demo_check = check_demo_actions(trainer.agent, first_demo_arrays(trainer))
+    print(f"critic of {args.run_dir} at step {trainer.step}:\n{result}\n{demo_check}")
     if args.json:
-        Path(args.json).write_text(json.dumps(result.to_dict(), indent=2))
+        numbers = {**result.to_dict(), "demo_actions": demo_check.to_dict()}
+        Path(args.json).write_text(json.dumps(numbers, indent=2))
     return 0
 
 
