@@ -1,5 +1,6 @@
 """Training curves of a run directory (the paper's Fig. 4): evaluation success and intervention
-steps per episode against env steps, with the step where intervention termination fired."""
+steps per episode against env steps, with the step where intervention termination fired; and,
+for a run that logged them, where in each episode the interventions acted."""
 
 from __future__ import annotations
 
@@ -43,7 +44,13 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
     config_path = run_dir / "run_config.json"
     config = json.loads(config_path.read_text()) if config_path.is_file() else {}
     title = f"{config.get('task', run_dir.name)} — {config.get('method', '')}".strip(" —")
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    segments = read_rows(run_dir / "interventions.csv")
+    if segments:
+        fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(7, 9),
+                                            gridspec_kw={"height_ratios": [1, 1, 1.2]})
+        ax2.sharex(ax1)
+    else:
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     if evals:
         points = evaluation_points(evals)
         ax1.plot([p[0] for p in points], [p[1] for p in points], "o-", c="tab:blue")
@@ -69,8 +76,34 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
     ax2.set_ylabel("steps")
     ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3)
+    if segments:
+        plot_segments(ax3, episodes, segments)
     fig.tight_layout()
     out = Path(out)
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+SEGMENT_COLOURS = {"window": "tab:orange", "recovery": "tab:red", "human": "tab:purple"}
+
+
+def plot_segments(ax, episodes: list[dict[str, str]], segments: list[dict[str, str]]) -> None:
+    """One row per training episode, its steps along x: a bar wherever an intervention acted
+    (``interventions.csv``), a tick where the episode ended in success."""
+    seen: set[str] = set()
+    for row in segments:
+        kind = row["kind"]
+        ax.barh(int(row["episode"]), int(row["steps"]), left=int(row["start"]), height=0.8,
+                color=SEGMENT_COLOURS.get(kind, "tab:grey"),
+                label=None if kind in seen else kind)
+        seen.add(kind)
+    ends = [(int(r["episode"]), int(r["length"])) for r in episodes if r["success"] == "1"]
+    if ends:
+        ax.scatter([e[1] for e in ends], [e[0] for e in ends], marker="|", c="tab:green",
+                   s=30, label="success")
+    ax.set_xlabel("step in the episode")
+    ax.set_ylabel("training episode")
+    ax.set_title("where the interventions acted", fontsize=9)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(alpha=0.3)

@@ -39,6 +39,7 @@ from autoserl.checkpoint import find_checkpoint, load_checkpoint, save_checkpoin
 from autoserl.demo import Demonstration
 from autoserl.evaluation import EvalResult, episode_seed, evaluate
 from autoserl.intervention import AutoIntervention, InterventionConfig, InterventionWrapper
+from autoserl.intervention.segments import SegmentRecorder
 from autoserl.learner import DemoBuffer, MixedSampler, ReplayBuffer, SACAgent, SACConfig
 from autoserl.learner.sac import metrics_to_floats
 from autoserl.learner.spec import ObsSpec
@@ -199,6 +200,8 @@ EPISODE_FIELDS = ["step", "episode", "return", "length", "success", "window_step
 EVAL_FIELDS = ["step", "episode", "successes", "episodes", "success_rate", "mean_length",
                "wall_time", "mean_clutter_contacts", "mean_final_progress", "box_clipped",
                "action_saturation"]
+INTERVENTION_FIELDS = ["step", "episode", "kind", "start", "steps", "started_by", "ended_by",
+                       "demo_start", "demo_end"]
 LEARNER_FIELDS = ["step", "updates", "critic_loss", "actor_loss", "temperature", "entropy",
                   "q_mean", "env_steps_per_s", "updates_per_s"]
 
@@ -315,7 +318,7 @@ class Trainer:
         self._wall_offset = float(state["wall_time"])
         if self.controller is not None:
             self.controller.load_state_dict(state["intervention"])
-        for name in ("episodes.csv", "evaluations.csv", "learner.csv"):
+        for name in ("episodes.csv", "evaluations.csv", "learner.csv", "interventions.csv"):
             _truncate_csv(self.run_dir / name, self.step)
         return True
 
@@ -364,10 +367,11 @@ class Trainer:
             if learner is not None:
                 learner.start()
             obs, _ = self.env.reset(seed=episode_seed(cfg.seed, self.episode))
-            ep_return, ep_len = 0.0, 0
+            ep_return, ep_len, segments = 0.0, 0, SegmentRecorder()
             while self.step < cfg.total_steps:
                 action = act(obs)
                 next_obs, reward, terminated, truncated, info = self.env.step(action)
+                segments.observe(info)
                 executed = info.get("intervene_action", action)
                 intervened = info.get("intervention", "none") != "none"
                 self._store(obs, executed, reward, next_obs, terminated, truncated, intervened)
@@ -387,9 +391,9 @@ class Trainer:
                 if not (terminated or truncated):
                     obs = next_obs
                     continue
-                self._end_episode(info, ep_return, ep_len, logs, learner)
+                self._end_episode(info, ep_return, ep_len, logs, learner, segments)
                 obs, _ = self.env.reset(seed=episode_seed(cfg.seed, self.episode))
-                ep_return, ep_len = 0.0, 0
+                ep_return, ep_len, segments = 0.0, 0, SegmentRecorder()
         except KeyboardInterrupt:
             interrupted = True
             _stop_robot(self.base_env)
@@ -438,7 +442,7 @@ class Trainer:
         self.step += 1
 
     def _end_episode(self, info: dict, ep_return: float, ep_len: int, logs: "_RunLogs",
-                     learner: Learner | None) -> None:
+                     learner: Learner | None, segments: SegmentRecorder) -> None:
         stats = info.get("episode_interventions", {})
         if info.get("termination_fired"):
             self.terminated_at_step = self.step
@@ -451,6 +455,9 @@ class Trainer:
             "interventions_active": int(bool(info.get("interventions_active"))),
             "wall_time": round(self._elapsed(), 2),
             "clutter_contacts": int(info.get("clutter_contacts", 0))})
+        for segment in segments.finish():
+            logs.interventions.write({"step": self.step, "episode": self.episode,
+                                      **segment.to_dict()})
         if self._next_eval is not None and self.step >= self._next_eval:
             with _paused(learner):
                 self._evaluate(logs, final=self.step >= self.config.total_steps)
@@ -488,6 +495,7 @@ class _RunLogs:
         self.episodes = CsvLog(run_dir / "episodes.csv", EPISODE_FIELDS)
         self.evaluations = CsvLog(run_dir / "evaluations.csv", EVAL_FIELDS)
         self.learner = CsvLog(run_dir / "learner.csv", LEARNER_FIELDS)
+        self.interventions = CsvLog(run_dir / "interventions.csv", INTERVENTION_FIELDS)
         self.tb = _tensorboard(run_dir)
         self.bar = _progress(cfg, initial_step)
         self.rate = _Rate()
@@ -525,7 +533,7 @@ class _RunLogs:
 
     def close(self) -> None:
         self.close_bar()
-        for f in (self.episodes, self.evaluations, self.learner):
+        for f in (self.episodes, self.evaluations, self.learner, self.interventions):
             f.close()
         if self.tb is not None:
             self.tb.close()

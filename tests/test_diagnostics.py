@@ -13,8 +13,13 @@ import numpy as np
 import pytest
 import torch
 
-from autoserl.diagnostics import (check_critic, check_demo_actions, chronological_indices,
-                                  discounted_returns, first_demo_arrays)
+from autoserl.diagnostics import (
+    check_critic,
+    check_demo_actions,
+    chronological_indices,
+    discounted_returns,
+    first_demo_arrays,
+)
 from autoserl.intervention import InterventionConfig
 from autoserl.learner import SACConfig
 from autoserl.learner.buffers import ReplayBuffer

@@ -348,3 +348,36 @@ def test_bad_pose_input_is_refused(demo):
         ctl.step(np.array([np.nan] * 7))
     with pytest.raises(ValueError, match="7 finite numbers"):
         ctl.step(np.zeros(3))
+
+
+# --- the segment log ------------------------------------------------------------------------------
+
+
+def test_segments_are_unbroken_runs_of_one_kind():
+    from autoserl.intervention.segments import Segment, SegmentRecorder
+
+    def info(kind, event="", index=None):
+        return {"intervention": kind, "intervention_event": event, "demo_index": index}
+
+    rec = SegmentRecorder()
+    for i in [info("none", "", 0), info("window", "window-start", 3), info("window", "window", 4),
+              info("none", "window-reached", 5), info("window", "window-start", 5),
+              info("recovery", "stagnation", 6), info("recovery", "recovery-replay", 2),
+              {"intervention": "none"}, info("human", "", None)]:
+        rec.observe(i)
+    assert rec.finish() == [
+        Segment("window", 1, 2, "window-start", "window-reached", 3, 4),
+        Segment("window", 4, 1, "window-start", "stagnation", 5, 5),
+        Segment("recovery", 5, 2, "stagnation", "", 6, 2),
+        Segment("human", 8, 1, "", "episode-end", None, None)]
+
+
+def test_wrapper_reports_the_demo_index_before_each_step(demo):
+    ctl = AutoIntervention(demo, InterventionConfig())
+    env = InterventionWrapper(KinematicInsertionEnv(), ctl)
+    obs, _ = env.reset()
+    for t in range(len(demo)):
+        expected = ctl.reference.nearest(obs["state"]["tcp_pose"][:3])
+        obs, _, terminated, _, info = env.step(demo.actions[t])
+        assert info["demo_index"] == expected
+    assert abs(info["demo_index"] - (len(demo) - 1)) <= 1

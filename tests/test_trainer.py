@@ -72,6 +72,21 @@ def test_intervention_transitions_go_to_both_buffers(tmp_path):
     assert all(a.tobytes() in replay_set for a in demo_actions)
     # and the replay buffer holds policy steps the demo buffer does not
     assert replay.size > added_to_demo
+    # interventions.csv accounts for every intervention step of every episode, by kind
+    segments = read_csv(tmp_path / "interventions.csv")
+    n_poses = len(record_demo().tcp_poses)
+    for e in episodes:
+        mine = [r for r in segments if r["episode"] == e["episode"]]
+        assert all(r["step"] == e["step"] for r in mine)
+        for kind in ("window", "recovery"):
+            assert sum(int(r["steps"]) for r in mine if r["kind"] == kind) == int(
+                e[f"{kind}_steps"])
+        assert sum(r["kind"] == "recovery" for r in mine) == int(e["recoveries"])
+        for r in mine:
+            assert 0 <= int(r["start"]) and int(r["start"]) + int(r["steps"]) <= int(e["length"])
+            assert 0 <= int(r["demo_start"]) < n_poses and 0 <= int(r["demo_end"]) < n_poses
+        recoveries = [r for r in mine if r["kind"] == "recovery"]
+        assert all(r["started_by"] == "stagnation" for r in recoveries)
     # the run's curves render from its CSVs
     from autoserl.plots import evaluation_points, plot_run
     assert plot_run(tmp_path, tmp_path / "curves.png").stat().st_size > 10_000
@@ -162,6 +177,7 @@ def test_sigkill_then_resume_continues_exactly(tmp_path):
     again = [{k: v for k, v in r.items() if k != "wall_time"}
              for r in read_csv(killed / "episodes.csv")]
     assert strip == again  # no episode lost or logged twice
+    assert read_csv(full / "interventions.csv") == read_csv(killed / "interventions.csv")
     assert len(rows) >= 1
 
 

@@ -24,9 +24,11 @@ class InterventionWrapper(gym.Wrapper):
     """Executes the intervention's action instead of the policy's whenever it intervenes.
 
     ``info`` gains ``"intervention"`` (``"none" | "window" | "recovery"``), ``"intervene_action"``
-    (the executed action, only when it is not the policy's), ``"intervention_event"`` and, at the
-    end of an episode, ``"episode_interventions"`` (step counts per kind) and
-    ``"interventions_active"``. With ``enabled=False`` (evaluation) it never intervenes.
+    (the executed action, only when it is not the policy's), ``"intervention_event"``,
+    ``"demo_index"`` (``cpoint``: the demo pose nearest to the TCP before the step, negative on
+    a start connector) and, at the end of an episode, ``"episode_interventions"`` (step counts
+    per kind) and ``"interventions_active"``. With ``enabled=False`` (evaluation) it never
+    intervenes.
 
     The episode is closed on the controller with the env's ``info["success"]`` when the episode
     terminates or is truncated; that applies the termination rule.
@@ -60,10 +62,11 @@ class InterventionWrapper(gym.Wrapper):
         if self._last_obs is None:
             raise RuntimeError("call reset() before step()")
         executed = np.asarray(action, dtype=np.float32)
-        kind, event = "none", ""
+        kind, event, demo_index = "none", "", None
         if self.enabled:
             decision = self.controller.step(self.pose_fn(self._last_obs))
             kind, event = decision.kind, decision.event
+            demo_index = decision.cpoint - self.controller.reference.offset
             if decision.action is not None:
                 executed = decision.action
         obs, reward, terminated, truncated, info = self.env.step(executed)
@@ -71,6 +74,8 @@ class InterventionWrapper(gym.Wrapper):
         info = dict(info)
         info["intervention"] = kind
         info["intervention_event"] = event
+        if demo_index is not None:
+            info["demo_index"] = int(demo_index)
         if kind != "none":
             info["intervene_action"] = executed
         if (terminated or truncated) and self._episode_open and self.enabled:
