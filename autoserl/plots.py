@@ -77,7 +77,7 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
     ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3)
     if segments:
-        plot_segments(ax3, episodes, segments)
+        plot_segments(ax3, episodes, segments, termination=config.get("method") == "autoserl")
     fig.tight_layout()
     out = Path(out)
     fig.savefig(out, dpi=110)
@@ -88,9 +88,13 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
 SEGMENT_COLOURS = {"window": "tab:orange", "recovery": "tab:red", "human": "tab:purple"}
 
 
-def plot_segments(ax, episodes: list[dict[str, str]], segments: list[dict[str, str]]) -> None:
+def plot_segments(ax, episodes: list[dict[str, str]], segments: list[dict[str, str]],
+                  termination: bool = True) -> None:
     """One row per training episode, its steps along x: a bar wherever an intervention acted
-    (``interventions.csv``), a tick where the episode ended in success."""
+    (``interventions.csv``), a tick where the episode ended in success, and with
+    ``termination`` a line below the first episode played after intervention termination."""
+    from matplotlib.ticker import MaxNLocator
+
     seen: set[str] = set()
     for row in segments:
         kind = row["kind"]
@@ -102,6 +106,15 @@ def plot_segments(ax, episodes: list[dict[str, str]], segments: list[dict[str, s
     if ends:
         ax.scatter([e[1] for e in ends], [e[0] for e in ends], marker="|", c="tab:green",
                    s=30, label="success")
+    # an episode's row says whether interventions were still on after it: the first "0" is
+    # the episode that fired termination
+    off = [int(r["episode"]) for r in episodes if r["interventions_active"] == "0"]
+    if off and termination:
+        ax.axhline(off[0] + 0.5, c="grey", ls="--", lw=1)
+        longest = max(int(r["length"]) for r in episodes)
+        ax.text(longest, off[0] + 0.5, "termination ", color="grey", va="bottom", ha="right")
+    ax.set_ylim(0.4, max(int(r["episode"]) for r in episodes) + 0.6)
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("step in the episode")
     ax.set_ylabel("training episode")
     ax.set_title("where the interventions acted", fontsize=9)
