@@ -368,7 +368,7 @@ def test_segments_are_unbroken_runs_of_one_kind():
     assert rec.finish() == [
         Segment("window", 1, 2, "window-start", "window-reached", 3, 4),
         Segment("window", 4, 1, "window-start", "stagnation", 5, 5),
-        Segment("recovery", 5, 2, "stagnation", "", 6, 2),
+        Segment("recovery", 5, 2, "stagnation", "handed-back", 6, 2),
         Segment("human", 8, 1, "", "episode-end", None, None)]
 
 

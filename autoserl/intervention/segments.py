@@ -22,8 +22,10 @@ class Segment:
         steps: how many steps it lasted.
         started_by: the ``info["intervention_event"]`` of its first step (``"window-start"``,
             ``"stagnation"``, …; empty where the wrapper names none).
-        ended_by: the event of the step after it (``"window-reached"``, ``"recovery-done"``, …),
-            or ``"episode-end"``.
+        ended_by: the event of the step after it (``"window-reached"``, ``"window-blocked"``,
+            ``"stagnation"`` when a recovery cut a window move short, ``"recovery-aborted"``, …),
+            ``"handed-back"`` when that step names no event (a recovery that replayed to
+            ``rp1``), or ``"episode-end"``.
         demo_start, demo_end: ``info["demo_index"]`` (``cpoint``) at its first and last step;
             ``None`` where the wrapper does not report one.
     """
@@ -56,7 +58,7 @@ class SegmentRecorder:
         index = info.get("demo_index")
         index = None if index is None else int(index)
         if self._open is not None and self._open.kind != kind:
-            self._close(event)
+            self._close(event or "handed-back")
         if kind != "none":
             if self._open is None:
                 self._open = Segment(kind, self._steps, 0, event, "", index, index)
