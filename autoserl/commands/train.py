@@ -332,7 +332,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=("Compares the critic of a run's checkpoint with the discounted returns of "
                      "its replay buffer, and with the most any policy can be worth at each "
                      "episode's start (the demo's goal is at least distance / action scale "
-                     "steps away). See autoserl.diagnostics."))
+                     "steps away); and, at the demo's own states, Q of the demo's action with Q "
+                     "of its reverse and of random actions, and the policy's move with the "
+                     "demo's. See autoserl.diagnostics."))
     c.add_argument("run_dir", help="a run directory written by `autoserl train`")
     c.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
     c.set_defaults(func=check_critic_command)
