@@ -373,11 +373,15 @@ def test_segments_are_unbroken_runs_of_one_kind():
 
 
 def test_wrapper_reports_the_demo_index_before_each_step(demo):
-    ctl = AutoIntervention(demo, InterventionConfig())
-    env = InterventionWrapper(KinematicInsertionEnv(), ctl)
+    # replaying the demo, each step's demo index names a demo pose at the TCP's position before
+    # that step (the demo pauses, so the index may stand still), and it never goes back
+    env = InterventionWrapper(KinematicInsertionEnv(), AutoIntervention(demo, InterventionConfig()))
     obs, _ = env.reset()
+    indices = []
     for t in range(len(demo)):
-        expected = ctl.reference.nearest(obs["state"]["tcp_pose"][:3])
+        before = obs["state"]["tcp_pose"][:3].copy()
         obs, _, terminated, _, info = env.step(demo.actions[t])
-        assert info["demo_index"] == expected
-    assert abs(info["demo_index"] - (len(demo) - 1)) <= 1
+        indices.append(info["demo_index"])
+        assert np.linalg.norm(demo.tcp_poses[indices[-1], :3] - before) < 1e-4, t
+    assert indices[0] == 0 and indices[-1] == len(demo) - 1
+    assert all(b >= a for a, b in zip(indices, indices[1:]))
