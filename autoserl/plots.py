@@ -45,12 +45,12 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
     config = json.loads(config_path.read_text()) if config_path.is_file() else {}
     title = f"{config.get('task', run_dir.name)} — {config.get('method', '')}".strip(" —")
     segments = read_rows(run_dir / "interventions.csv")
-    if segments:
-        fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(7, 9),
-                                            gridspec_kw={"height_ratios": [1, 1, 1.2]})
-        ax2.sharex(ax1)
-    else:
-        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    panels = 3 if segments else 2
+    fig, axes = plt.subplots(panels, 1, figsize=(7, 3 * panels),
+                             gridspec_kw={"height_ratios": [1, 1, 1.2][:panels]})
+    ax1, ax2 = axes[0], axes[1]
+    ax2.sharex(ax1)  # both against env steps; the third panel's x is the step in an episode
+    ax1.tick_params(labelbottom=False)
     if evals:
         points = evaluation_points(evals)
         ax1.plot([p[0] for p in points], [p[1] for p in points], "o-", c="tab:blue")
@@ -77,7 +77,7 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
     ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3)
     if segments:
-        plot_segments(ax3, episodes, segments, termination=config.get("method") == "autoserl")
+        plot_segments(axes[2], episodes, segments, termination=config.get("method") == "autoserl")
     fig.tight_layout()
     out = Path(out)
     fig.savefig(out, dpi=110)
