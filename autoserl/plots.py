@@ -111,8 +111,9 @@ def plot_segments(ax, episodes: list[dict[str, str]], segments: list[dict[str, s
     off = [int(r["episode"]) for r in episodes if r["interventions_active"] == "0"]
     if off and termination:
         ax.axhline(off[0] + 0.5, c="grey", ls="--", lw=1)
-        longest = max(int(r["length"]) for r in episodes)
-        ax.text(longest, off[0] + 0.5, "termination ", color="grey", va="bottom", ha="right")
+        # x in axes fraction: the bars, not the longest episode, set the x-limits
+        ax.text(0.99, off[0] + 0.5, "termination", color="grey", va="bottom", ha="right",
+                transform=ax.get_yaxis_transform())
     ax.set_ylim(0.4, max(int(r["episode"]) for r in episodes) + 0.6)
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("step in the episode")
