@@ -270,6 +270,7 @@ class Trainer:
         self.evaluations: list[dict] = []
         self._next_checkpoint = self.config.checkpoint_every
         self._next_eval = self.config.eval_every or None
+        self._stop: StopSignal | None = None  # while run() handles Ctrl-C and SIGTERM
         self._wall_offset = 0.0
         self._buffer_lock = threading.Lock()
         self.learner: Learner | None = None
@@ -333,8 +334,10 @@ class Trainer:
         if isinstance(self.eval_env, InterventionWrapper):
             raise ValueError("the evaluation env must not carry the intervention wrapper")
         screen = None if final or not self.config.eval_screen else self.config.eval_screen
+        stop = self._stop
         return evaluate(self.policy, self.eval_env, self.config.eval_episodes,
-                        seed=self.evaluation_seed(len(self.evaluations)), screen=screen)
+                        seed=self.evaluation_seed(len(self.evaluations)), screen=screen,
+                        progress=None if stop is None else lambda *_: stop.check())
 
     def evaluation_seed(self, index: int) -> int:
         """The reset seed of the run's ``index``-th evaluation (0 the first): each evaluation
@@ -358,17 +361,18 @@ class Trainer:
             torch.set_num_threads(cfg.learner_threads)
         learner = self.learner = self._make_learner(sampler, logs.rate)  # before the handler:
         # Ray installs its own SIGTERM handler when it starts
-        previous = signal.getsignal(signal.SIGTERM)
-        signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+        stop = self._stop = StopSignal.install()
         act = learner.act if learner is not None else self.agent.act
         metrics: dict = {}
         error: BaseException | None = None
         try:
+            self._play_pending_evaluation(logs)
             if learner is not None:
                 learner.start()
             obs, _ = self.env.reset(seed=episode_seed(cfg.seed, self.episode))
             ep_return, ep_len, segments = 0.0, 0, SegmentRecorder()
             while self.step < cfg.total_steps:
+                stop.check()
                 action = act(obs)
                 next_obs, reward, terminated, truncated, info = self.env.step(action)
                 segments.observe(info)
@@ -405,7 +409,8 @@ class Trainer:
         finally:
             if learner is not None:
                 learner.stop()
-            signal.signal(signal.SIGTERM, previous)
+            stop.restore()
+            self._stop = None
             logs.close_bar()
         if error is None and not interrupted and self._next_eval is not None and (
                 not self.evaluations or self.evaluations[-1]["step"] != self.step):
@@ -470,10 +475,19 @@ class Trainer:
     def _elapsed(self) -> float:
         return self._wall_offset + time.monotonic() - self._t0
 
+    def _play_pending_evaluation(self, logs: "_RunLogs") -> None:
+        """The evaluation a signal cut short, when the checkpoint resumed from was written
+        during it (otherwise an episode end past ``_next_eval`` evaluates, then checkpoints)."""
+        due = self._next_eval is not None and 0 < self.step < self.config.total_steps
+        if due and self.step >= self._next_eval and (
+                not self.evaluations or self.evaluations[-1]["step"] != self.step):
+            self._evaluate(logs, final=False)
+
     def _evaluate(self, logs: "_RunLogs", final: bool = True) -> None:
+        result = self.run_evaluation(final)
+        # only now: a checkpoint written while it ran keeps it due, and the resumed run plays it
         while self._next_eval is not None and self._next_eval <= self.step:
             self._next_eval += self.config.eval_every
-        result = self.run_evaluation(final)
         row = {"step": self.step, "episode": self.episode, "successes": result.successes,
                "episodes": result.episodes, "success_rate": result.success_rate,
                "mean_length": float(np.mean(result.lengths)),
@@ -576,8 +590,37 @@ def _tb_write(tb, prefix: str, row: dict, step: int) -> None:
             tb.add_scalar(f"{prefix}/{key}", value, step)
 
 
-def _raise_keyboard_interrupt(signum, frame):  # SIGTERM → the Ctrl-C path (stop, save)
-    raise KeyboardInterrupt
+class StopSignal:
+    """The handler of Ctrl-C and SIGTERM during :meth:`Trainer.run`: the Ctrl-C path (stop the
+    robot, save, return).
+
+    It raises ``KeyboardInterrupt`` where the signal lands and remembers it, and the loop calls
+    :meth:`check` every env step and after every evaluation episode: a signal whose handler runs
+    inside a destructor (SAPIEN's ``Scene.__del__`` during a reset) raises there, where Python
+    prints "Exception ignored" and goes on, so without the check the run never stopped."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    @classmethod
+    def install(cls) -> "StopSignal":
+        """A handler for SIGINT and SIGTERM, until :meth:`restore` (main thread only)."""
+        stop = cls()
+        stop._previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+        return stop
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        self.signum = signum
+        raise KeyboardInterrupt
+
+    def check(self) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt
 
 
 @contextlib.contextmanager

@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -267,6 +268,61 @@ def test_the_command_line_sets_optional_fields_such_as_serls_critic_subsample(tm
     assert SACConfig.from_dict(defaults["sac"]).critic_subsample_size is None
 
 
+class _SignalAt(gym.Wrapper):
+    """SIGTERM arrives during the env's ``at``-th step, inside a destructor if
+    ``in_destructor`` (as it did in SAPIEN's ``Scene.__del__`` during a reset)."""
+
+    def __init__(self, env, at: int, in_destructor: bool):
+        super().__init__(env)
+        self.at, self.in_destructor, self.steps = at, in_destructor, 0
+
+    def step(self, action):
+        self.steps += 1
+        if self.steps == self.at:
+            if self.in_destructor:
+                _SignalledDestructor()  # collected at once: its handler raises in __del__
+            else:
+                signal.raise_signal(signal.SIGTERM)
+        return self.env.step(action)
+
+
+class _SignalledDestructor:
+    def __del__(self):
+        signal.raise_signal(signal.SIGTERM)
+
+
+def test_a_signal_swallowed_by_a_destructor_still_stops_the_run(tmp_path):
+    env = _SignalAt(KinematicInsertionEnv(start_offset=JAM), at=40, in_destructor=True)
+    trainer = Trainer(env, record_demo(), tmp_path, interventions=AUTOSERL,
+                      sac=SACConfig(batch_size=32),
+                      config=TrainConfig(total_steps=200, eval_every=0, progress=False,
+                                         learning_starts=10_000))
+    previous = signal.getsignal(signal.SIGTERM)
+    result = trainer.run()
+    assert result.interrupted and trainer.step == 40
+    assert load_checkpoint(tmp_path)[0]["step"] == 40
+    assert signal.getsignal(signal.SIGTERM) is previous
+
+
+def test_an_evaluation_cut_by_a_signal_is_played_when_the_run_resumes(tmp_path):
+    def make(eval_env):
+        return Trainer(KinematicInsertionEnv(start_offset=JAM), record_demo(), tmp_path,
+                       interventions=AUTOSERL, sac=SACConfig(batch_size=32), eval_env=eval_env,
+                       config=TrainConfig(total_steps=400, eval_every=100, eval_episodes=2,
+                                          progress=False, learning_starts=10_000))
+
+    first = make(_SignalAt(KinematicInsertionEnv(), at=5, in_destructor=False))
+    assert first.run().interrupted and first.evaluations == []
+    cut_at = first.step  # the episode end past step 100 that started the evaluation
+    assert cut_at >= 100 and load_checkpoint(tmp_path)[0]["step"] == cut_at
+    resumed = make(KinematicInsertionEnv())
+    assert resumed.resume()
+    resumed.run()
+    steps = [row["step"] for row in resumed.evaluations]
+    assert steps[0] == cut_at and len(steps) == len(set(steps))
+    assert [int(r["step"]) for r in read_csv(tmp_path / "evaluations.csv")] == steps
+
+
 def test_a_signal_during_a_checkpoint_write_takes_effect_once_it_is_written(tmp_path,
                                                                             monkeypatch):
     """SIGTERM inside ``torch.save`` broke the archive and ended the run as a fault; now the
@@ -283,7 +339,7 @@ def test_a_signal_during_a_checkpoint_write_takes_effect_once_it_is_written(tmp_
         return write(*args, **kwargs)
 
     monkeypatch.setattr(trainer_module, "save_checkpoint", signalled_write)
-    previous = signal.signal(signal.SIGTERM, trainer_module._raise_keyboard_interrupt)
+    previous = signal.signal(signal.SIGTERM, trainer_module.StopSignal())
     try:
         trainer.step = 61  # a state the earlier checkpoint does not hold
         with pytest.raises(KeyboardInterrupt):
