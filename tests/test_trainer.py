@@ -214,30 +214,45 @@ def test_async_learner_updates_beside_the_env_and_checkpoints(tmp_path):
 
 
 class SlowStep:
-    """Wraps an env so each step takes ``seconds`` (a 10 Hz robot's pace, shortened)."""
+    """Wraps an env so each step takes ``seconds`` (a 10 Hz robot's pace, shortened); with
+    ``until``, the ``last``-th step also waits, up to ``patience`` seconds, until ``until()``
+    holds: a robot's clock that does not assume how fast a loaded machine runs the learner."""
 
-    def __init__(self, env, seconds):
-        self.env, self.seconds = env, seconds
+    def __init__(self, env, seconds, until=None, last=None, patience=120.0):
+        self.env, self.seconds, self.steps = env, seconds, 0
+        self.until, self.last, self.patience = until, last, patience
 
     def __getattr__(self, name):
         return getattr(self.env, name)
 
     def step(self, action):
         time.sleep(self.seconds)
+        self.steps += 1
+        if self.until is not None and self.steps == self.last:
+            deadline = time.monotonic() + self.patience
+            while not self.until() and time.monotonic() < deadline:
+                time.sleep(0.01)
         return self.env.step(action)
 
 
 def test_a_free_learner_updates_past_the_paced_ratio_while_the_env_waits_on_time(tmp_path):
-    """Paced, 200 steps past learning_starts allow 200 learner steps; free, the learner keeps
-    updating while each env step sleeps (what it does beside a robot)."""
+    """Paced, 200 steps past learning_starts allow 200 learner steps, however long the env
+    waits; free, the learner keeps updating while the env waits (what it does beside a robot)."""
     steps, starts = 250, 50
     runs = {}
     for free in (False, True):
         trainer = small_trainer(tmp_path / str(free), steps, learning_starts=starts,
                                 async_learner=True, sync_every=25, free_learner=free)
-        trainer.env = SlowStep(trainer.env, 0.02)
+        agent, ratio = trainer.agent, trainer.sac_config.critic_actor_ratio
+
+        def past_the_paced_ratio(agent=agent, ratio=ratio):
+            return agent.num_updates // ratio > steps - starts
+
+        # the paced run's last step waits 2 s, the free run's until it is past the ratio
+        trainer.env = SlowStep(trainer.env, 0.02, until=past_the_paced_ratio, last=steps,
+                               patience=120.0 if free else 2.0)
         assert trainer.run().steps == steps
-        runs[free] = trainer.agent.num_updates // trainer.sac_config.critic_actor_ratio
+        runs[free] = agent.num_updates // ratio
     assert runs[False] <= steps - starts
     assert runs[True] > steps - starts, runs
 
@@ -291,6 +306,7 @@ class _SignalledDestructor:
         signal.raise_signal(signal.SIGTERM)
 
 
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the point
 def test_a_signal_swallowed_by_a_destructor_still_stops_the_run(tmp_path):
     env = _SignalAt(KinematicInsertionEnv(start_offset=JAM), at=40, in_destructor=True)
     trainer = Trainer(env, record_demo(), tmp_path, interventions=AUTOSERL,
