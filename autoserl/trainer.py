@@ -412,8 +412,8 @@ class Trainer:
             stop.restore()
             self._stop = None
             logs.close_bar()
-        if error is None and not interrupted and self._next_eval is not None and (
-                not self.evaluations or self.evaluations[-1]["step"] != self.step):
+        if (error is None and not interrupted and self._next_eval is not None
+                and not self._evaluated_at_this_step()):
             self._evaluate(logs)
         try:
             self.save()
@@ -479,9 +479,11 @@ class Trainer:
         """The evaluation a signal cut short, when the checkpoint resumed from was written
         during it (otherwise an episode end past ``_next_eval`` evaluates, then checkpoints)."""
         due = self._next_eval is not None and 0 < self.step < self.config.total_steps
-        if due and self.step >= self._next_eval and (
-                not self.evaluations or self.evaluations[-1]["step"] != self.step):
+        if due and self.step >= self._next_eval and not self._evaluated_at_this_step():
             self._evaluate(logs, final=False)
+
+    def _evaluated_at_this_step(self) -> bool:
+        return bool(self.evaluations) and self.evaluations[-1]["step"] == self.step
 
     def _evaluate(self, logs: "_RunLogs", final: bool = True) -> None:
         result = self.run_evaluation(final)
