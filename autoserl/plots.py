@@ -54,9 +54,6 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
     if evals:
         points = evaluation_points(evals)
         ax1.plot([p[0] for p in points], [p[1] for p in points], "o-", c="tab:blue")
-        for step, rate, label in points:
-            ax1.annotate(label, (step, rate), textcoords="offset points", xytext=(0, 6),
-                         ha="center", fontsize=7)
         ax1.set_ylim(-3, 108)
         ax1.set_ylabel("evaluation success (%)")
     ax1.set_title(title)
@@ -79,10 +76,34 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
     if segments:
         plot_segments(axes[2], episodes, segments, termination=config.get("method") == "autoserl")
     fig.tight_layout()
+    if evals:  # after the layout: the labels are placed by their size on the page
+        label_evaluations(ax1, points)
     out = Path(out)
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def label_evaluations(ax, points: list[tuple[int, float, str]]) -> None:
+    """Write each point's ``k/N`` above it, or below it, or further below where that would
+    overlap a label already written or leave the axes: the last evaluation of a run often
+    follows a periodic one by a few hundred steps."""
+    renderer = ax.figure.canvas.get_renderer()
+    top = ax.get_window_extent(renderer).y1
+    placed = []
+    for step, rate, label in points:
+        for offset, va in (((0, 6), "bottom"), ((0, -8), "top"), ((0, -18), "top")):
+            text = ax.annotate(label, (step, rate), textcoords="offset points", xytext=offset,
+                               ha="center", va=va, fontsize=7)
+            box = text.get_window_extent(renderer)
+            if box.y1 <= top and not any(box.overlaps(other) for other in placed):
+                break
+            text.remove()
+        else:  # no free place: the first one, overlapping, rather than no label
+            text = ax.annotate(label, (step, rate), textcoords="offset points", xytext=(0, 6),
+                               ha="center", va="bottom", fontsize=7)
+            box = text.get_window_extent(renderer)
+        placed.append(box)
 
 
 SEGMENT_COLOURS = {"window": "tab:orange", "recovery": "tab:red", "human": "tab:purple"}

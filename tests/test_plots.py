@@ -6,7 +6,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 
-from autoserl.plots import plot_segments  # noqa: E402
+from autoserl.plots import label_evaluations, plot_segments  # noqa: E402
 
 
 def test_termination_label_stays_inside_the_segment_panel():
@@ -31,4 +31,23 @@ def test_termination_label_stays_inside_the_segment_panel():
     assert axes_box.x0 <= box.x0 and box.x1 <= axes_box.x1
     # the line sits between the episode that fired termination and the next one
     assert [line.get_ydata()[0] for line in ax.lines] == [2.5]
+    plt.close(fig)
+
+
+def test_evaluation_labels_of_close_points_do_not_overlap():
+    # a run's last evaluation (step 11,200) a few hundred steps after a periodic one (11,011)
+    points = [(4800, 96.0, "48/50"), (5027, 92.0, "46/50"), (9000, 100.0, "50/50"),
+              (10097, 100.0, "50/50"), (11011, 100.0, "50/50"), (11200, 100.0, "50/50")]
+    fig, ax = plt.subplots(figsize=(7, 3))
+    ax.plot([p[0] for p in points], [p[1] for p in points], "o-")
+    ax.set_xlim(0, 11500)
+    ax.set_ylim(-3, 108)
+    label_evaluations(ax, points)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    boxes = [t.get_window_extent(renderer) for t in ax.texts]
+    assert [t.get_text() for t in ax.texts] == [p[2] for p in points]
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+    axes_box = ax.get_window_extent(renderer)
+    assert all(axes_box.y0 <= box.y0 and box.y1 <= axes_box.y1 for box in boxes)
     plt.close(fig)
