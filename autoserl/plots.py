@@ -84,19 +84,27 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
     return out
 
 
-def label_evaluations(ax, points: list[tuple[int, float, str]]) -> None:
+def label_evaluations(ax, points: list[tuple[int, float, str]],
+                      marker_size: float | None = None) -> None:
     """Write each point's ``k/N`` above it, or below it, or further below where that would
-    overlap a label already written or leave the axes: the last evaluation of a run often
-    follows a periodic one by a few hundred steps."""
+    cover a label already written or another point's marker, or leave the axes: the last
+    evaluation of a run often follows a periodic one by a few hundred steps. ``marker_size``
+    (points) is the curve's; matplotlib's default when None."""
+    import matplotlib
+    from matplotlib.transforms import Bbox
+
     renderer = ax.figure.canvas.get_renderer()
     top = ax.get_window_extent(renderer).y1
+    half = (marker_size or matplotlib.rcParams["lines.markersize"]) / 2 * ax.figure.dpi / 72
+    markers = [Bbox.from_bounds(x - half, y - half, 2 * half, 2 * half)
+               for x, y in ax.transData.transform([(p[0], p[1]) for p in points])]
     placed = []
     for step, rate, label in points:
         for offset, va in (((0, 6), "bottom"), ((0, -8), "top"), ((0, -18), "top")):
             text = ax.annotate(label, (step, rate), textcoords="offset points", xytext=offset,
                                ha="center", va=va, fontsize=7)
             box = text.get_window_extent(renderer)
-            if box.y1 <= top and not any(box.overlaps(other) for other in placed):
+            if box.y1 <= top and not any(box.overlaps(other) for other in placed + markers):
                 break
             text.remove()
         else:  # no free place: the first one, overlapping, rather than no label
