@@ -1,4 +1,11 @@
-"""The paper's evaluation protocol: interventions off, deterministic policy, ``k/50`` success."""
+"""The paper's evaluation protocol: interventions off, ``k/50`` success.
+
+The paper does not say how the policy acts in an evaluation. SERL's simulated evaluation plays
+the deterministic ``tanh(μ)``; the authors' AutoSERL code (a HIL-SERL fork) and HIL-SERL sample
+from the policy (``sample_actions(argmax=False)``). The trainer offers both
+(``TrainConfig.eval_policy``, :data:`EVAL_POLICIES`); :func:`evaluate` plays whatever policy
+it is given.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +13,9 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+
+#: how an evaluated SAC policy acts: its mean action ``tanh(μ)``, or a draw from the policy
+EVAL_POLICIES = ("deterministic", "sampled")
 
 #: an action component at or beyond this magnitude (of the normalized [-1, 1]) is "saturated"
 SATURATED = 0.95

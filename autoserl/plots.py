@@ -55,7 +55,8 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
         points = evaluation_points(evals)
         ax1.plot([p[0] for p in points], [p[1] for p in points], "o-", c="tab:blue")
         ax1.set_ylim(-3, 108)
-        ax1.set_ylabel("evaluation success (%)")
+        policy = config.get("train", {}).get("eval_policy", "deterministic")
+        ax1.set_ylabel(f"evaluation success (%)\n{policy} policy")
     ax1.set_title(title)
     ax1.grid(alpha=0.3)
     steps = [int(r["step"]) for r in episodes]

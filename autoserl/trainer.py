@@ -37,7 +37,7 @@ import torch
 from autoserl.actor_learner import Learner, ThreadLearner
 from autoserl.checkpoint import find_checkpoint, load_checkpoint, save_checkpoint
 from autoserl.demo import Demonstration
-from autoserl.evaluation import EvalResult, episode_seed, evaluate
+from autoserl.evaluation import EVAL_POLICIES, EvalResult, episode_seed, evaluate
 from autoserl.intervention import AutoIntervention, InterventionConfig, InterventionWrapper
 from autoserl.intervention.segments import SegmentRecorder
 from autoserl.learner import DemoBuffer, MixedSampler, ReplayBuffer, SACAgent, SACConfig
@@ -65,6 +65,11 @@ class TrainConfig:
             of a failing policy costs ``eval_screen`` episodes and a ``50/50`` is still
             measured on 50 (:func:`autoserl.evaluation.evaluate`). The evaluation at the end of
             the run always plays ``eval_episodes``.
+        eval_policy: how the evaluated policy acts: ``"deterministic"`` plays ``tanh(μ)``
+            (SERL's simulated evaluation, and every result recorded in ``docs/results`` before
+            this option existed); ``"sampled"`` draws from the policy, as the authors' AutoSERL
+            code and HIL-SERL evaluate (``sample_actions(argmax=False)``), with a generator
+            seeded by the evaluation, so it repeats and leaves training's draws alone.
         checkpoint_every: write a checkpoint at the first episode end past every multiple.
         buffer_capacity: transitions each buffer holds.
         seed: seeds the agent, the buffers and every episode's reset.
@@ -103,6 +108,7 @@ class TrainConfig:
     eval_every: int = 1_000
     eval_episodes: int = 50
     eval_screen: int = 0
+    eval_policy: str = "deterministic"
     checkpoint_every: int = 1_000
     buffer_capacity: int = 100_000
     seed: int = 40
@@ -125,6 +131,9 @@ class TrainConfig:
         if not 0 <= int(self.eval_screen) <= int(self.eval_episodes):
             raise ValueError(f"TrainConfig.eval_screen must be between 0 and eval_episodes "
                              f"({self.eval_episodes}), got {self.eval_screen}")
+        if self.eval_policy not in EVAL_POLICIES:
+            raise ValueError(f"TrainConfig.eval_policy must be one of {EVAL_POLICIES}, got "
+                             f"{self.eval_policy!r}")
         for name in ("learning_starts", "eval_every"):
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"TrainConfig.{name} must be >= 0, got {getattr(self, name)}")
@@ -328,15 +337,26 @@ class Trainer:
     def policy(self, obs: Any) -> np.ndarray:
         return self.agent.act(obs, deterministic=True)
 
-    def run_evaluation(self, final: bool = True) -> EvalResult:
+    def evaluation_policy(self, seed: int) -> Callable[[Any], np.ndarray]:
+        """The policy an evaluation plays (``config.eval_policy``); a sampled one draws from
+        its own generator seeded with ``seed``."""
+        if self.config.eval_policy == "deterministic":
+            return self.policy
+        generator = torch.Generator(device=self.agent.device)
+        generator.manual_seed(seed)
+        return lambda obs: self.agent.act(obs, deterministic=False, generator=generator)
+
+    def run_evaluation(self, final: bool = True, index: int | None = None) -> EvalResult:
         """The paper's evaluation of the current policy; ``final=False`` applies
-        ``eval_screen`` (a curve point during training)."""
+        ``eval_screen`` (a curve point during training). ``index`` replays the episodes of
+        the run's ``index``-th evaluation (default: the next one's)."""
         if isinstance(self.eval_env, InterventionWrapper):
             raise ValueError("the evaluation env must not carry the intervention wrapper")
         screen = None if final or not self.config.eval_screen else self.config.eval_screen
         stop = self._stop
-        return evaluate(self.policy, self.eval_env, self.config.eval_episodes,
-                        seed=self.evaluation_seed(len(self.evaluations)), screen=screen,
+        seed = self.evaluation_seed(len(self.evaluations) if index is None else index)
+        return evaluate(self.evaluation_policy(seed), self.eval_env, self.config.eval_episodes,
+                        seed=seed, screen=screen,
                         progress=None if stop is None else lambda *_: stop.check())
 
     def evaluation_seed(self, index: int) -> int:

@@ -131,6 +131,13 @@ def test_the_file_resolves_to_distinct_runs_and_names_its_mistakes(suite_file, t
     bad.write_text(SUITE.replace('methods = ["serl", "autoserl"]', 'methods = ["sarl"]'))
     with pytest.raises(ValueError, match=r"methods \['sarl'\] are not defined"):
         load_suite(bad)
+    # a suite-wide eval_policy reaches every RL run, and makes them other runs
+    sampled = tmp_path / "sampled.toml"
+    sampled.write_text(SUITE.replace("[defaults]\n", '[defaults]\neval_policy = "sampled"\n', 1))
+    sampled_suite = load_suite(sampled)
+    rl = [r for r in sampled_suite.runs(sampled_suite.select(["all"])) if r.kind == "rl"]
+    assert rl and all(r.settings["train"]["eval_policy"] == "sampled" for r in rl)
+    assert {r.key for r in rl}.isdisjoint(r.key for r in runs)
     # the shipped suite parses, and its quick version keeps every method on every task
     shipped = load_suite(quick=True)
     specs = shipped.runs(shipped.select(["all"]))

@@ -364,3 +364,51 @@ def test_a_signal_during_a_checkpoint_write_takes_effect_once_it_is_written(tmp_
         signal.signal(signal.SIGTERM, previous)
     assert load_checkpoint(tmp_path)[0]["step"] == 61
     assert signal.getsignal(signal.SIGTERM) is previous
+
+
+def test_a_sampled_evaluation_draws_from_its_own_seeded_generator(tmp_path):
+    """``eval_policy="sampled"`` (the authors' and HIL-SERL's evaluation) samples the policy
+    with a generator seeded by the evaluation: it repeats, and training's draws stay as they
+    would be with the deterministic evaluation."""
+    trainer = small_trainer(tmp_path, 10, eval_policy="sampled")
+    obs, _ = trainer.eval_env.reset(seed=0)
+    before = trainer.agent.generator.get_state()
+    first = [trainer.evaluation_policy(7)(obs) for _ in range(2)]
+    policy = trainer.evaluation_policy(7)
+    draws = [policy(obs) for _ in range(3)]
+    other = trainer.evaluation_policy(8)(obs)
+    assert np.array_equal(first[0], first[1]) and np.array_equal(draws[0], first[0])
+    assert not np.array_equal(draws[0], draws[1])  # each step draws anew
+    assert not np.array_equal(other, draws[0])
+    mean = trainer.policy(obs)
+    assert all(not np.allclose(d, mean) for d in draws)
+    assert torch.equal(trainer.agent.generator.get_state(), before)
+    trainer.run_evaluation()
+    assert torch.equal(trainer.agent.generator.get_state(), before)
+
+    deterministic = small_trainer(tmp_path / "det", 10)
+    assert deterministic.config.eval_policy == "deterministic"
+    assert deterministic.evaluation_policy(7) == deterministic.policy
+    with pytest.raises(ValueError, match=r"eval_policy must be one of \('deterministic', "
+                                         r"'sampled'\), got 'mean'"):
+        TrainConfig(eval_policy="mean")
+
+
+def test_autoserl_eval_replays_an_evaluation_with_either_policy(tmp_path, capsys):
+    from autoserl.cli import main
+
+    run = tmp_path / "run"
+    assert main(["train", "--task", "kinematic_insertion", "--run-dir", str(run), "--steps",
+                 "320", "--eval-every", "200", "--eval-episodes", "2", "--eval-policy",
+                 "sampled", "--learning-starts", "40", "--sac-batch-size", "32",
+                 "--no-progress", "--env-options", json.dumps({"start_offset": list(JAM)})]) == 0
+    assert json.loads((run / "run_config.json").read_text())["train"]["eval_policy"] == "sampled"
+    evaluations = read_csv(run / "evaluations.csv")
+    assert len(evaluations) == 2  # at the episode end past step 200, and the run's last
+    capsys.readouterr()
+    assert main(["eval", str(run), "--episodes", "2", "--index", "0"]) == 0
+    assert "sampled policy): 0/2 successes" in capsys.readouterr().out
+    assert main(["eval", str(run), "--episodes", "1", "--policy", "deterministic"]) == 0
+    assert "deterministic policy): 0/1" in capsys.readouterr().out
+    assert main(["eval", str(run), "--index", "2"]) == 2
+    assert "--index 2: the run has 2 evaluations, so pass 0 to 1" in capsys.readouterr().err

@@ -30,6 +30,7 @@ from typing import Any, Callable
 
 from autoserl import tasks
 from autoserl.demo import Demonstration
+from autoserl.evaluation import EVAL_POLICIES
 from autoserl.intervention import InterventionConfig
 from autoserl.learner import SACConfig
 from autoserl.learner.spec import WRIST_CAMERAS
@@ -237,9 +238,20 @@ def _trainer_at_checkpoint(run_dir: Path, **train: Any) -> tuple[Trainer, dict]:
 
 
 def evaluate_checkpoint(args: argparse.Namespace) -> int:
-    trainer, config = _trainer_at_checkpoint(Path(args.run_dir), eval_episodes=args.episodes)
-    result = trainer.run_evaluation()
-    print(f"{config['task']} ({config['method']}, step {trainer.step}): {result}")
+    train = {"eval_episodes": args.episodes}
+    if args.policy is not None:
+        train["eval_policy"] = args.policy
+    trainer, config = _trainer_at_checkpoint(Path(args.run_dir), **train)
+    done = len(trainer.evaluations)
+    if args.index is not None and not 0 <= args.index < done:
+        if not done:
+            raise ValueError(f"--index: {args.run_dir} has no evaluations yet; leave --index "
+                             f"out")
+        raise ValueError(f"--index {args.index}: the run has {done} evaluations, so pass 0 "
+                         f"to {done - 1}")
+    result = trainer.run_evaluation(index=args.index)
+    print(f"{config['task']} ({config['method']}, step {trainer.step}, "
+          f"{trainer.config.eval_policy} policy): {result}")
     return 0
 
 
@@ -317,6 +329,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--env-options", metavar="JSON", help="extra make_env options as JSON")
     p.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--eval-policy", choices=EVAL_POLICIES, default=None,
+                   help="how evaluations act: the policy's mean action, or drawn from it as "
+                        "the authors' code does (default deterministic)")
     _add_dataclass_args(p, TrainConfig, skip=("total_steps", "progress"))
     _add_dataclass_args(p, InterventionConfig, prefix="iv_")
     _add_dataclass_args(p, SACConfig, prefix="sac_")
@@ -325,6 +340,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     e = sub.add_parser("eval", help="evaluate a run's checkpoint with interventions off")
     e.add_argument("run_dir", help="a run directory written by `autoserl train`")
     e.add_argument("--episodes", type=int, default=50)
+    e.add_argument("--policy", choices=EVAL_POLICIES, default=None,
+                   help="how the policy acts (default: the run's eval_policy)")
+    e.add_argument("--index", type=int, default=None,
+                   help="replay the resets of the run's INDEX-th evaluation (0 the first; "
+                        "default: fresh ones, those of the evaluation after the last)")
     e.set_defaults(func=evaluate_checkpoint)
 
     c = sub.add_parser(

@@ -290,10 +290,14 @@ class SACAgent:
         return obs_to_tensors(obs, self.obs_spec, self.device, batched)
 
     @torch.no_grad()
-    def act(self, obs: Mapping[str, Any], deterministic: bool = False) -> np.ndarray:
+    def act(self, obs: Mapping[str, Any], deterministic: bool = False,
+            generator: torch.Generator | None = None) -> np.ndarray:
         """The policy's action for one unbatched numpy observation: ``(A,)`` float32 in
-        ``[-1, 1]``; sampled, or ``tanh(mean)`` when ``deterministic``."""
-        action, _ = self.actor(self.obs_to_tensors(obs), deterministic, self.generator)
+        ``[-1, 1]``; sampled, or ``tanh(mean)`` when ``deterministic``. A sample draws from
+        ``generator`` if given (an evaluation's own, which leaves training's draws alone), else
+        from the agent's."""
+        action, _ = self.actor(self.obs_to_tensors(obs), deterministic,
+                               self.generator if generator is None else generator)
         return action[0].cpu().numpy().astype(np.float32)
 
     @torch.no_grad()

@@ -72,6 +72,8 @@ def bc_config(spec: RunSpec) -> BCConfig:
 
 def evaluate_agent(agent: SACAgent, env, spec: RunSpec, env_steps: int) -> list[dict]:
     episodes = int(spec.settings["train"]["eval_episodes"])
+    # BC regresses tanh(μ) alone (its σ never trains), so it plays tanh(μ) whatever the
+    # suite's eval_policy: a draw would add untrained noise
     result = evaluate(lambda obs: agent.act(obs, deterministic=True), env, episodes,
                       seed=spec.seed + 10_000)
     return [{"step": env_steps, "episode": 0, "successes": result.successes,

@@ -132,6 +132,7 @@ def _method_spec(name: str, m: dict, task: str, seed: int, steps: int, defaults:
              "eval_screen": defaults.get("eval_screen", 0),
              "updates_per_step": defaults.get("updates_per_step", 1),
              "learner_threads": defaults.get("learner_threads", 1),
+             **({"eval_policy": defaults["eval_policy"]} if "eval_policy" in defaults else {}),
              **m.get("train", {})}
     sac: dict[str, Any] = dict(m.get("sac", {}))
     if quick is not None:
