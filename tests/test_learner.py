@@ -3,9 +3,12 @@ point mass it must solve from a few demonstrations with sparse reward, every see
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import textwrap
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch.func import functional_call
 
+import autoserl
 from autoserl.demo import Demonstration
 from autoserl.learner import (
     DemoBuffer,
@@ -478,6 +482,89 @@ def test_compile_failure_falls_back_to_eager(monkeypatch):
     with pytest.raises(RuntimeError):
         agent2.update(bad)
     assert agent2.compiled
+
+
+def _miscompiling(kind: str):
+    """A stand-in for an inductor that compiles without error and computes the wrong thing
+    (NaN gradients, or a loss off by half), as torch 2.13 did under ``ATEN_CPU_CAPABILITY``."""
+    def compile_(fn, **kwargs):
+        def call(*args):
+            loss, metrics = fn(*args)
+            return loss * (float("nan") if kind == "nan" else 1.5), metrics
+        return call
+    return compile_
+
+
+@pytest.mark.parametrize("kind", ["nan", "scaled"])
+def test_miscompiled_update_is_caught_and_runs_eagerly(monkeypatch, kind):
+    buf = filled_replay()
+    batches = [buf.sample(32) for _ in range(4)]
+    reference = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=False), seed=0)
+    monkeypatch.setattr(torch, "compile", _miscompiling(kind))
+    agent = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=True), seed=0)
+    with pytest.warns(RuntimeWarning, match="compiled critic update disagrees with eager"):
+        m = agent.update(batches[0], update_actor=False)
+    assert not agent.compiled
+    assert metrics_to_floats(m) == metrics_to_floats(reference.update(batches[0],
+                                                                      update_actor=False))
+    for batch in batches[1:]:
+        assert metrics_to_floats(agent.update(batch)) == metrics_to_floats(reference.update(batch))
+    for net in ("critic", "target_critic", "actor"):
+        for p, q in zip(getattr(agent, net).parameters(), getattr(reference, net).parameters()):
+            assert torch.equal(p, q)
+
+
+def test_verifying_the_compiled_update_keeps_its_numbers():
+    """The check against eager leaves the compiled run's numbers as they were: an agent that
+    checks and one told both graphs are checked take bit-identical steps."""
+    buf = filled_replay()
+    batches = [buf.sample(64) for _ in range(4)]
+    checked, unchecked = (SACAgent(SPEC, 6, SACConfig(device="cpu"), seed=5) for _ in "ab")
+    unchecked._loss_fn.verified.update({"critic", "full"})
+    with torch_threads(1):
+        for i, batch in enumerate(batches):
+            a = metrics_to_floats(checked.update(batch, update_actor=i % 2 == 1))
+            b = metrics_to_floats(unchecked.update(batch, update_actor=i % 2 == 1))
+            assert a == b
+    assert checked.compiled and checked._loss_fn.verified == {"critic", "full"}
+    for p, q in zip(checked.critic.parameters(), unchecked.critic.parameters()):
+        assert torch.equal(p, q)
+
+
+def test_compiled_update_is_finite_with_a_forced_cpu_capability(tmp_path):
+    """The real case: with ``ATEN_CPU_CAPABILITY=avx2`` on an AVX-512 CPU, torch 2.13's compiled
+    update returned NaN; the agent must end with finite weights equal to eager's (on a CPU
+    without AVX-512 the setting is its native one and compiling is checked to agree)."""
+    script = tmp_path / "forced_isa.py"
+    script.write_text(textwrap.dedent("""
+        import torch, warnings
+        from autoserl.learner import MixedSampler, SACAgent, SACConfig
+        from autoserl.learner.bench import random_buffers
+        torch.set_num_threads(1)
+        warnings.simplefilter("ignore")
+        demo, replay = random_buffers()
+        sample = MixedSampler(demo, replay, 64, 0.5)
+        batches = [sample() for _ in range(4)]
+        agents = [SACAgent(demo.obs_spec, 6, SACConfig(compile=c), seed=0) for c in (True, False)]
+        for agent in agents:
+            for i, batch in enumerate(batches):
+                agent.update(batch, update_actor=i % 2 == 1)
+        for net in ("actor", "critic"):
+            for p, q in zip(getattr(agents[0], net).parameters(),
+                            getattr(agents[1], net).parameters()):
+                assert torch.isfinite(p).all(), net
+                torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5)
+        mode = "compiled" if agents[0].compiled else "eager"
+        print(mode, torch.backends.cpu.get_cpu_capability())
+        """))
+    # the subprocess imports the autoserl this test imported, not another install's
+    root = str(Path(autoserl.__file__).resolve().parents[1])
+    env = {**os.environ, "ATEN_CPU_CAPABILITY": "avx2",
+           "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    run = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True,
+                         timeout=500)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert run.stdout.split()[-1] == "AVX2"
 
 
 def test_direct_fused_adam_step_matches_optimizer_step(monkeypatch):

@@ -117,7 +117,9 @@ class SACConfig:
     update of each kind (full, critic-only) compiles, ~20–40 s cold on these 2-CPU machines and
     a few seconds once inductor's on-disk cache is warm; agents with the same config and batch
     size share the compiled code. Needs a C++ compiler on CPU (Triton on CUDA): if compiling
-    fails the agent warns and runs eagerly (same results). Checkpoints are the same either way.
+    fails, or the first compiled update of each kind disagrees with the same update run
+    eagerly (a silent miscompile), the agent warns and runs eagerly (same results).
+    Checkpoints are the same either way.
     Measured ~1.5× the eager updates/s on these machines (``python -m autoserl.learner.bench``).
     Turn it off for short scripts and tests where the compile time dominates."""
 

@@ -15,8 +15,9 @@ target critic (``torch._foreach_lerp_``). A **critic-only update** skips the act
 temperature. :meth:`SACAgent.train_step` does ``critic_actor_ratio − 1`` critic-only updates and
 one full one. With ``config.compile`` the loss computation (forward and backward) runs through
 ``torch.compile``; all randomness is drawn outside it from the agent's generator. If compiling
-fails (no C++ compiler, no Triton, an unsupported torch), the agent warns once and continues
-eagerly with the same numbers.
+fails (no C++ compiler, no Triton, an unsupported torch), or the first compiled update of each
+kind disagrees with the same update run eagerly, the agent warns once and continues eagerly
+with the same numbers.
 
 Updates return their metrics as 0-d tensors, never calling ``.item()``: convert them only when
 logging (:func:`metrics_to_floats`, one host sync for all of them).
@@ -154,12 +155,22 @@ class _LossFn:
     Compilation happens on the first calls (forward, then backward); if it fails the same
     inputs are recomputed eagerly — the loss is a pure function of them — and a warning says
     so; from then on this agent runs eagerly. An error that eager mode raises too is the
-    caller's and propagates."""
+    caller's and propagates.
+
+    The first compiled call of each kind (``"critic"``, ``"full"``) is also checked against
+    eager on the same inputs: metrics and gradients must be finite where eager's are and agree
+    to ``VERIFY_RTOL`` (float rounding differs by ~1e-6). A compiled graph that disagrees is
+    dropped the same way, with the eager numbers used for that update. Inductor can miscompile
+    silently: torch 2.13 on an AVX-512 CPU with ``ATEN_CPU_CAPABILITY=avx2`` returned NaN from
+    the first update, which surfaced 100 env steps later as a non-finite action."""
+
+    VERIFY_RTOL = 1e-2
 
     def __init__(self, fn: Callable[..., Any], compile: bool, device: torch.device):
         self.eager = fn
         self.compiled: Callable[..., Any] | None = None
         self.error: BaseException | None = None
+        self.verified: set[str] = set()
         if compile:
             try:
                 self.compiled = torch.compile(fn, dynamic=False,
@@ -179,25 +190,76 @@ class _LossFn:
         log.warning(msg)
         warnings.warn(msg, RuntimeWarning, stacklevel=3)
 
-    def backward(self, optimizer: torch.optim.Optimizer, *args: Any) -> dict[str, Tensor]:
+    def backward(self, optimizer: torch.optim.Optimizer, *args: Any, kind: str = "full"
+                 ) -> dict[str, Tensor]:
         """Loss of ``args``, its gradients in the parameters' ``.grad`` (zeroed first); returns
-        the metrics."""
+        the metrics. ``kind`` names the graph (one per distinct set of inputs) for the check
+        against eager."""
         if self.compiled is not None:
             try:
                 loss, metrics = self.compiled(*args)
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
-                return metrics
             except Exception as exc:
                 optimizer.zero_grad(set_to_none=True)
                 loss, metrics = self.eager(*args)  # raises if the error is not the compiler's
                 self._give_up(exc)
                 loss.backward()
                 return metrics
+            if kind in self.verified:
+                return metrics
+            return self._verify(optimizer, args, kind, metrics)
         loss, metrics = self.eager(*args)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         return metrics
+
+    def _verify(self, optimizer: torch.optim.Optimizer, args: tuple[Any, ...], kind: str,
+                metrics: dict[str, Tensor]) -> dict[str, Tensor]:
+        """Recompute the compiled call eagerly; keep the compiled gradients if the two agree,
+        else give up compiling and keep eager's."""
+        params = [p for group in optimizer.param_groups for p in group["params"]]
+        grads = [p.grad for p in params]
+        optimizer.zero_grad(set_to_none=True)
+        loss, eager_metrics = self.eager(*args)
+        loss.backward()
+        problem = _disagreement(metrics, eager_metrics, grads, [p.grad for p in params],
+                                self.VERIFY_RTOL)
+        if problem is not None:
+            self._give_up(RuntimeError(f"the compiled {kind} update disagrees with eager: "
+                                       f"{problem}"))
+            return eager_metrics
+        for p, g in zip(params, grads):
+            p.grad = g
+        self.verified.add(kind)
+        return metrics
+
+
+def _disagreement(metrics: Mapping[str, Tensor], eager_metrics: Mapping[str, Tensor],
+                  grads: list[Tensor | None], eager_grads: list[Tensor | None], rtol: float
+                  ) -> str | None:
+    """Why the compiled results differ from eager's beyond ``rtol`` (None if they agree):
+    each metric, and the gradient as one vector (relative to its norm, since single entries
+    near zero differ relatively by more than the rounding)."""
+    if metrics.keys() != eager_metrics.keys():
+        return f"metrics {sorted(metrics)} vs {sorted(eager_metrics)}"
+    for key, value in metrics.items():
+        got, want = float(value), float(eager_metrics[key])
+        if not np.isfinite(got) and np.isfinite(want) or abs(got - want) > rtol * abs(want) + 1e-6:
+            return f"{key} {got:.6g} vs {want:.6g}"
+    if [g is None for g in grads] != [g is None for g in eager_grads]:
+        return "different parameters received gradients"
+    pairs = [(g.flatten(), e.flatten()) for g, e in zip(grads, eager_grads) if e is not None]
+    if not pairs:
+        return None
+    got = torch.cat([g for g, _ in pairs]).double()
+    want = torch.cat([e for _, e in pairs]).double()
+    if not torch.isfinite(got).all() and torch.isfinite(want).all():
+        return "non-finite gradients"
+    error, scale = float((got - want).norm()), float(want.norm())
+    if error > rtol * scale + 1e-8:
+        return f"gradient differs by {error / max(scale, 1e-12):.3g} of its norm"
+    return None
 
 
 class SACAgent:
@@ -390,7 +452,8 @@ class SACAgent:
         noise = self._noise(n) if update_actor else next_noise
         metrics = self._loss_fn.backward(
             self.optimizer, obs, batch.actions, batch.rewards, next_obs, batch.terminated,
-            next_noise, noise, self._target_members(), update_actor)
+            next_noise, noise, self._target_members(), update_actor,
+            kind="full" if update_actor else "critic")
         _fused_adam_step(self.optimizer)
         with torch.no_grad():
             torch._foreach_lerp_(self._target_params, self._critic_params, self.config.tau)
