@@ -180,6 +180,11 @@ def test_sigkill_then_resume_continues_exactly(tmp_path):
     assert strip == again  # no episode lost or logged twice
     assert read_csv(full / "interventions.csv") == read_csv(killed / "interventions.csv")
     assert len(rows) >= 1
+    # each start and resume recorded the machine it ran on, at the step it started from
+    starts = [json.loads(line) for line in (killed / "machine.jsonl").read_text().splitlines()]
+    assert [e["step"] for e in starts] == [0, step]
+    assert starts[1]["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert starts[1]["torch"] == torch.__version__ and starts[1]["cpu"]
 
 
 def test_sigterm_stops_and_checkpoints(tmp_path):
