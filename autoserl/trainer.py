@@ -34,6 +34,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 
+from autoserl import machine
 from autoserl.actor_learner import Learner, ThreadLearner
 from autoserl.checkpoint import find_checkpoint, load_checkpoint, save_checkpoint
 from autoserl.demo import Demonstration
@@ -524,10 +525,12 @@ class Trainer:
 
 
 class _RunLogs:
-    """The run's CSV files, TensorBoard writer and progress bar."""
+    """The run's CSV files, TensorBoard writer and progress bar, and the machine it (re)starts
+    on (``machine.jsonl``)."""
 
     def __init__(self, run_dir: Path, cfg: TrainConfig, initial_step: int):
         self.cfg = cfg
+        machine.record(run_dir, initial_step)
         self.episodes = CsvLog(run_dir / "episodes.csv", EPISODE_FIELDS)
         self.evaluations = CsvLog(run_dir / "evaluations.csv", EVAL_FIELDS)
         self.learner = CsvLog(run_dir / "learner.csv", LEARNER_FIELDS)

@@ -28,7 +28,7 @@ from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any, Callable
 
-from autoserl import machine, tasks
+from autoserl import tasks
 from autoserl.demo import Demonstration
 from autoserl.evaluation import EVAL_POLICIES
 from autoserl.intervention import InterventionConfig
@@ -214,7 +214,6 @@ def train(args: argparse.Namespace) -> int:
         else:
             print(f"no checkpoint in {run_dir} yet: starting from step 0")
     (run_dir / RUN_CONFIG).write_text(json.dumps(config, indent=2))
-    machine.record(run_dir, trainer.step)
     result = trainer.run()
     last = result.evaluations[-1] if result.evaluations else None
     print(f"{'interrupted' if result.interrupted else 'done'}: {result.steps} env steps, "

@@ -243,8 +243,9 @@ def _disagreement(metrics: Mapping[str, Tensor], eager_metrics: Mapping[str, Ten
     near zero differ relatively by more than the rounding)."""
     if metrics.keys() != eager_metrics.keys():
         return f"metrics {sorted(metrics)} vs {sorted(eager_metrics)}"
-    for key, value in metrics.items():
-        got, want = float(value), float(eager_metrics[key])
+    got_metrics, want_metrics = metrics_to_floats(metrics), metrics_to_floats(eager_metrics)
+    for key, got in got_metrics.items():
+        want = want_metrics[key]
         if not np.isfinite(got) and np.isfinite(want) or abs(got - want) > rtol * abs(want) + 1e-6:
             return f"{key} {got:.6g} vs {want:.6g}"
     if [g is None for g in grads] != [g is None for g in eager_grads]:

@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from autoserl import machine
 from autoserl.atomic import atomic_write_text
 from benchmark.suite.experiments import RunSpec
 
@@ -116,7 +115,6 @@ def _rl_run(spec: RunSpec, directory: Path, results: str | Path) -> dict:
             return SimulatedHuman(env, demos[0])
     trainer = build_trainer(config, directory, progress=False, env_wrapper=wrapper)
     resumed = trainer.resume()
-    machine.record(directory, trainer.step)
     result = trainer.run()
     if result.interrupted:
         raise KeyboardInterrupt
