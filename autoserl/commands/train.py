@@ -303,6 +303,17 @@ def plot_curves(args: argparse.Namespace) -> int:
     return 0
 
 
+def summary_command(args: argparse.Namespace) -> int:
+    from autoserl.run_summary import summarize_run
+
+    summaries = [summarize_run(run_dir, hold=args.hold) for run_dir in args.run_dirs]
+    for summary in summaries:
+        print("\n".join(summary.lines()))
+    if args.json:
+        Path(args.json).write_text(json.dumps([s.to_dict() for s in summaries], indent=2))
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train SERL or AutoSERL on a task",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -379,6 +390,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("run_dir", help="a run directory written by `autoserl train`")
     pl.add_argument("-o", "--out", help="PNG to write (default RUN_DIR/curves.png)")
     pl.set_defaults(func=plot_curves)
+
+    su = sub.add_parser(
+        "summary", help="what runs came to: evaluations, first 50/50, held after it, termination",
+        description=("Reads each run directory's CSV logs and prints its evaluations, the first "
+                     "full success, whether every later evaluation kept --hold, when "
+                     "intervention termination fired and the training episodes won after it. "
+                     "See autoserl.run_summary."))
+    su.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
+                    help="run directories written by `autoserl train` (or `autoserl-bench run`)")
+    su.add_argument("--hold", type=float, default=0.9,
+                    help="success rate every evaluation after the first full success must keep "
+                         "(default 0.9, the acceptance's 45/50)")
+    su.add_argument("--json", metavar="PATH", help="also write the summaries as JSON")
+    su.set_defaults(func=summary_command)
 
     t = sub.add_parser("tasks", help="list the tasks `autoserl train --task` accepts")
     t.set_defaults(func=lambda args: print("\n".join(tasks.task_names())) or 0)

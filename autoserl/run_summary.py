@@ -1,0 +1,137 @@
+"""What a training run came to, read from its CSV logs: the evaluations, the first full
+success, whether the run held it afterwards, when intervention termination fired and how many
+training episodes the policy won after it.
+
+These are the questions the issue's acceptance asks of every run (50/50 within a budget; once
+at 50/50, at or above 45/50 in every later evaluation), answered the same way for every run
+instead of read off the CSVs by hand. ``autoserl summary RUN [RUN ...]`` prints them.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from autoserl.plots import read_rows
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    step: int
+    successes: int
+    episodes: int
+
+    @property
+    def rate(self) -> float:
+        return self.successes / max(1, self.episodes)
+
+    def __str__(self) -> str:
+        return f"{self.step}: {self.successes}/{self.episodes}"
+
+
+@dataclass
+class RunSummary:
+    """One run directory's outcome. ``hold`` is the success rate a run must keep in every
+    evaluation after its first full success (the acceptance's 45/50 = 0.9)."""
+
+    run_dir: str
+    task: str
+    method: str
+    seed: int | None
+    #: the last env step any of the run's logs reached
+    last_step: int
+    hold: float
+    evaluations: list[Evaluation] = field(default_factory=list)
+    first_full: Evaluation | None = None
+    #: evaluations after ``first_full`` (empty when it never came or was the last one)
+    after_full: list[Evaluation] = field(default_factory=list)
+    termination_step: int | None = None
+    termination_episode: int | None = None
+    training_episodes: int = 0
+    training_wins: int = 0
+    episodes_after_termination: int = 0
+    wins_after_termination: int = 0
+
+    @property
+    def held(self) -> bool | None:
+        """Whether every evaluation after the first full success kept ``hold``; ``None`` when
+        no later evaluation exists to tell (never at full success, or only at the last one)."""
+        if not self.after_full:
+            return None
+        return all(e.rate >= self.hold for e in self.after_full)
+
+    def stability(self) -> str:
+        if self.first_full is None:
+            return "never at full success"
+        if self.held is None:
+            return f"full success at step {self.first_full.step}, no later evaluation"
+        low = min(self.after_full, key=lambda e: e.rate)
+        later = len(self.after_full)
+        if self.held:
+            return (f"held: {later} later evaluation{'s' * (later != 1)}, lowest "
+                    f"{low.successes}/{low.episodes}")
+        return (f"fell below {self.hold:.0%}: {low.successes}/{low.episodes} at step {low.step}"
+                f" ({later} later evaluation{'s' * (later != 1)})")
+
+    def lines(self) -> list[str]:
+        seed = f", seed {self.seed}" if self.seed is not None else ""
+        out = [f"{self.run_dir}: {self.task}, {self.method}{seed}, logged to step {self.last_step}"]
+        evals = " · ".join(str(e) for e in self.evaluations) or "none yet"
+        out.append(f"  evaluations       {evals}")
+        first = (f"step {self.first_full.step}" if self.first_full else "not reached")
+        out.append(f"  first full        {first}")
+        out.append(f"  after it          {self.stability()}")
+        out.append(f"  training wins     {self.training_wins} of {self.training_episodes}")
+        if self.termination_step is not None:
+            out.append(f"  termination       step {self.termination_step} (episode "
+                       f"{self.termination_episode}); won {self.wins_after_termination} of "
+                       f"{self.episodes_after_termination} training episodes after it")
+        elif self.method == "autoserl":
+            out.append("  termination       not fired")
+        return out
+
+    def to_dict(self) -> dict:
+        return {**asdict(self), "held": self.held}
+
+
+def summarize_run(run_dir: str | Path, hold: float = 0.9) -> RunSummary:
+    """Read ``run_dir``'s ``evaluations.csv``, ``episodes.csv`` and ``run_config.json``.
+
+    An evaluation counts as full success only at ``k == n``; a screening evaluation of fewer
+    episodes (``--eval-screen``) counts like any other, by its rate."""
+    if not 0.0 < hold <= 1.0:
+        raise ValueError(f"hold must be a success rate in (0, 1], got {hold}")
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ValueError(f"{run_dir} is not a directory: pass a run directory of `autoserl "
+                         "train`")
+    episodes = read_rows(run_dir / "episodes.csv")
+    if not episodes:
+        raise ValueError(f"{run_dir} has no episodes.csv rows: is it a training run directory, "
+                         "and has its first episode ended?")
+    config_path = run_dir / "run_config.json"
+    config = json.loads(config_path.read_text()) if config_path.is_file() else {}
+    evals = [Evaluation(int(r["step"]), int(r["successes"]), int(r["episodes"]))
+             for r in read_rows(run_dir / "evaluations.csv")]
+    summary = RunSummary(
+        run_dir=str(run_dir), task=config.get("task", "?"), method=config.get("method", "?"),
+        seed=config.get("train", {}).get("seed"), hold=hold, evaluations=evals,
+        last_step=max([int(r["step"]) for r in episodes] + [e.step for e in evals]
+                      + [int(r["step"]) for r in read_rows(run_dir / "learner.csv")]))
+    for i, e in enumerate(evals):
+        if e.successes == e.episodes > 0:
+            summary.first_full, summary.after_full = e, evals[i + 1:]
+            break
+    summary.training_episodes = len(episodes)
+    summary.training_wins = sum(r["success"] == "1" for r in episodes)
+    # The episode that fires termination is logged with interventions already off.
+    off = [i for i, r in enumerate(episodes) if r["interventions_active"] == "0"]
+    if off and summary.method == "autoserl":
+        fired = episodes[off[0]]
+        later = episodes[off[0] + 1:]
+        summary.termination_step = int(fired["step"])
+        summary.termination_episode = int(fired["episode"])
+        summary.episodes_after_termination = len(later)
+        summary.wins_after_termination = sum(r["success"] == "1" for r in later)
+    return summary

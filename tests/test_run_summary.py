@@ -1,0 +1,108 @@
+"""``autoserl summary``: read against run directories the trainer wrote (docs/results), whose
+numbers the results pages quote, and against hand-written logs for the cases they lack."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from autoserl.run_summary import summarize_run
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "critics10_updates8"
+BIN = Path(sys.executable).parent
+
+
+def test_a_run_that_reached_50_of_50_and_held_it():
+    s = summarize_run(RESULTS / "plug_seed40_8000")
+    assert (s.task, s.method, s.seed, s.last_step) == ("plug_insertion", "autoserl", 40, 8000)
+    assert s.first_full.step == 4015
+    assert [str(e) for e in s.after_full] == ["5010: 50/50", "6011: 50/50", "7018: 48/50",
+                                              "8000: 50/50"]
+    assert s.held is True
+    assert s.stability() == "held: 4 later evaluations, lowest 48/50"
+    assert (s.termination_step, s.termination_episode) == (1039, 8)
+    assert (s.training_wins, s.training_episodes) == (142, 146)
+    assert (s.wins_after_termination, s.episodes_after_termination) == (134, 138)
+
+
+def test_a_run_that_never_learned_after_an_early_termination():
+    s = summarize_run(RESULTS / "usb_seed41_avx512_6288")
+    assert s.first_full is None and s.after_full == [] and s.held is None
+    assert s.stability() == "never at full success"
+    assert [e.successes for e in s.evaluations] == [0, 3, 1, 0, 11, 10]
+    assert (s.termination_step, s.termination_episode) == (280, 2)
+    assert (s.wins_after_termination, s.episodes_after_termination) == (0, 20)
+
+
+def test_serl_has_no_termination_line():
+    s = summarize_run(RESULTS / "serl20_plug_seed40_5000")
+    assert s.method == "serl" and s.termination_step is None
+    assert not any("termination" in line for line in s.lines())
+
+
+def _write(path: Path, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+@pytest.fixture
+def fallen_run(tmp_path):
+    # 50/50, then 46/50 (above 45), then 30/50: a collapse after the first full success
+    _write(tmp_path / "evaluations.csv", [
+        {"step": s, "successes": k, "episodes": 50} for s, k in
+        [(1000, 12), (2000, 50), (3000, 46), (4000, 30)]])
+    _write(tmp_path / "episodes.csv", [
+        {"step": 300 * i, "episode": i, "success": int(i % 2 == 0),
+         "interventions_active": int(i < 3)} for i in range(1, 11)])
+    (tmp_path / "run_config.json").write_text(json.dumps(
+        {"task": "usb_insertion", "method": "autoserl", "train": {"seed": 7}}))
+    return tmp_path
+
+
+def test_a_collapse_after_full_success_is_reported_with_where(fallen_run):
+    s = summarize_run(fallen_run)
+    assert s.first_full.step == 2000 and s.held is False
+    assert s.stability() == "fell below 90%: 30/50 at step 4000 (2 later evaluations)"
+    # 46/50 holds at the acceptance's 45/50 but not at a stricter 0.95
+    assert summarize_run(fallen_run, hold=0.5).held is True
+    assert summarize_run(fallen_run, hold=0.95).stability().startswith("fell below 95%: 30/50")
+    # episode 3 fired termination: it is logged with interventions already off
+    assert (s.termination_step, s.termination_episode) == (900, 3)
+    assert (s.wins_after_termination, s.episodes_after_termination) == (4, 7)
+
+
+def test_full_success_only_at_the_last_evaluation_is_not_called_stable(fallen_run):
+    _write(fallen_run / "evaluations.csv", [{"step": 5000, "successes": 50, "episodes": 50}])
+    s = summarize_run(fallen_run)
+    assert s.held is None
+    assert s.stability() == "full success at step 5000, no later evaluation"
+
+
+def test_bad_input_names_the_problem(tmp_path):
+    with pytest.raises(ValueError, match="not a directory"):
+        summarize_run(tmp_path / "missing")
+    with pytest.raises(ValueError, match="no episodes.csv rows"):
+        summarize_run(tmp_path)
+    with pytest.raises(ValueError, match="hold must be a success rate"):
+        summarize_run(RESULTS / "plug_seed40_8000", hold=45)
+
+
+def test_the_command_prints_each_run_and_writes_json(tmp_path):
+    out = subprocess.run(
+        [str(BIN / "autoserl"), "summary", str(RESULTS / "plug_seed41_avx512_8000"),
+         str(RESULTS / "usb_seed41_avx512_6288"), "--json", str(tmp_path / "s.json")],
+        capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "first full        step 7061" in out.stdout
+    assert "held: 1 later evaluation, lowest 50/50" in out.stdout
+    assert "step 280 (episode 2); won 0 of 20 training episodes after it" in out.stdout
+    data = json.loads((tmp_path / "s.json").read_text())
+    assert [d["held"] for d in data] == [True, None]
+    bad = subprocess.run([str(BIN / "autoserl"), "summary", str(tmp_path)],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "no episodes.csv rows" in bad.stderr
