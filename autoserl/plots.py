@@ -19,6 +19,20 @@ def read_rows(path: str | Path) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
+def read_run_config(run_dir: str | Path) -> dict:
+    """A run's ``run_config.json`` (every setting it ran with); empty when there is none."""
+    path = Path(run_dir) / "run_config.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def termination_index(episodes: list[dict[str, str]]) -> int | None:
+    """Index in ``episodes`` of the episode that fired intervention termination, or ``None``.
+
+    An episode's row says whether interventions were still on after it, so the first row logged
+    with them off is the one that fired it."""
+    return next((i for i, r in enumerate(episodes) if r["interventions_active"] == "0"), None)
+
+
 def evaluation_points(evals: list[dict[str, str]]) -> list[tuple[int, float, str]]:
     """``(step, success %, "k/N")`` per evaluation row. Curve points screened at 20 episodes and
     a final 50 share one axis only as rates: 1/20 is 5 %, not 1 of 50."""
@@ -41,8 +55,7 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
     evals = read_rows(run_dir / "evaluations.csv")
     if not episodes:
         raise ValueError(f"{run_dir} has no episodes.csv rows yet: is it a training run directory?")
-    config_path = run_dir / "run_config.json"
-    config = json.loads(config_path.read_text()) if config_path.is_file() else {}
+    config = read_run_config(run_dir)
     title = f"{config.get('task', run_dir.name)} — {config.get('method', '')}".strip(" —")
     segments = read_rows(run_dir / "interventions.csv")
     panels = 3 if segments else 2
@@ -65,11 +78,11 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
     ax2.scatter([s for s, r in zip(steps, episodes) if r["success"] == "1"],
                 [0] * sum(r["success"] == "1" for r in episodes), marker="|", c="tab:green",
                 label="successful training episode")
-    off = [s for s, r in zip(steps, episodes) if r["interventions_active"] == "0"]
-    if off and config.get("method") == "autoserl":
+    fired = termination_index(episodes)
+    if fired is not None and config.get("method") == "autoserl":
         for ax in (ax1, ax2):
-            ax.axvline(off[0], c="grey", ls="--", lw=1)
-        ax2.text(off[0], ax2.get_ylim()[1] * 0.9, " termination", color="grey")
+            ax.axvline(steps[fired], c="grey", ls="--", lw=1)
+        ax2.text(steps[fired], ax2.get_ylim()[1] * 0.9, " termination", color="grey")
     ax2.set_xlabel("env steps")
     ax2.set_ylabel("steps")
     ax2.legend(fontsize=8)
@@ -136,13 +149,12 @@ def plot_segments(ax, episodes: list[dict[str, str]], segments: list[dict[str, s
     if ends:
         ax.scatter([e[1] for e in ends], [e[0] for e in ends], marker="|", c="tab:green",
                    s=30, label="success")
-    # an episode's row says whether interventions were still on after it: the first "0" is
-    # the episode that fired termination
-    off = [int(r["episode"]) for r in episodes if r["interventions_active"] == "0"]
-    if off and termination:
-        ax.axhline(off[0] + 0.5, c="grey", ls="--", lw=1)
+    fired = termination_index(episodes)
+    if fired is not None and termination:
+        line = int(episodes[fired]["episode"]) + 0.5
+        ax.axhline(line, c="grey", ls="--", lw=1)
         # x in axes fraction: the bars, not the longest episode, set the x-limits
-        ax.text(0.99, off[0] + 0.5, "termination", color="grey", va="bottom", ha="right",
+        ax.text(0.99, line, "termination", color="grey", va="bottom", ha="right",
                 transform=ax.get_yaxis_transform())
     ax.set_ylim(0.4, max(int(r["episode"]) for r in episodes) + 0.6)
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))

@@ -9,11 +9,10 @@ instead of read off the CSVs by hand. ``autoserl summary RUN [RUN ...]`` prints 
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from autoserl.plots import read_rows
+from autoserl.plots import read_rows, read_run_config, termination_index
 
 
 @dataclass(frozen=True)
@@ -110,8 +109,7 @@ def summarize_run(run_dir: str | Path, hold: float = 0.9) -> RunSummary:
     if not episodes:
         raise ValueError(f"{run_dir} has no episodes.csv rows: is it a training run directory, "
                          "and has its first episode ended?")
-    config_path = run_dir / "run_config.json"
-    config = json.loads(config_path.read_text()) if config_path.is_file() else {}
+    config = read_run_config(run_dir)
     evals = [Evaluation(int(r["step"]), int(r["successes"]), int(r["episodes"]))
              for r in read_rows(run_dir / "evaluations.csv")]
     summary = RunSummary(
@@ -125,13 +123,11 @@ def summarize_run(run_dir: str | Path, hold: float = 0.9) -> RunSummary:
             break
     summary.training_episodes = len(episodes)
     summary.training_wins = sum(r["success"] == "1" for r in episodes)
-    # The episode that fires termination is logged with interventions already off.
-    off = [i for i, r in enumerate(episodes) if r["interventions_active"] == "0"]
-    if off and summary.method == "autoserl":
-        fired = episodes[off[0]]
-        later = episodes[off[0] + 1:]
-        summary.termination_step = int(fired["step"])
-        summary.termination_episode = int(fired["episode"])
+    fired = termination_index(episodes)
+    if fired is not None and summary.method == "autoserl":
+        later = episodes[fired + 1:]
+        summary.termination_step = int(episodes[fired]["step"])
+        summary.termination_episode = int(episodes[fired]["episode"])
         summary.episodes_after_termination = len(later)
         summary.wins_after_termination = sum(r["success"] == "1" for r in later)
     return summary
