@@ -1,6 +1,7 @@
 """What a training run came to, read from its CSV logs: the evaluations, the first full
-success, whether the run held it afterwards, when intervention termination fired and how many
-training episodes the policy won after it.
+success (and, given an env-step budget, whether it came within it), whether the run held it
+afterwards, when intervention termination fired and how many training episodes the policy
+won after it.
 
 These are the questions the issue's acceptance asks of every run (50/50 within a budget; once
 at 50/50, at or above 45/50 in every later evaluation), answered the same way for every run
@@ -41,6 +42,8 @@ class RunSummary:
     #: the last env step any of the run's logs reached
     last_step: int
     hold: float
+    #: env-step budget the acceptance sets (5,000); ``None`` leaves the budget line out
+    budget: int | None = None
     evaluations: list[Evaluation] = field(default_factory=list)
     first_full: Evaluation | None = None
     #: evaluations after ``first_full`` (empty when it never came or was the last one)
@@ -59,6 +62,24 @@ class RunSummary:
         if not self.after_full:
             return None
         return all(e.rate >= self.hold for e in self.after_full)
+
+    @property
+    def within_budget(self) -> list[Evaluation]:
+        """The evaluations at or before ``budget`` env steps (all of them without a budget)."""
+        return [e for e in self.evaluations if self.budget is None or e.step <= self.budget]
+
+    @property
+    def best_within_budget(self) -> Evaluation | None:
+        """The highest success rate within the budget, the earliest of equal ones."""
+        return max(self.within_budget, key=lambda e: (e.rate, -e.step), default=None)
+
+    def budget_verdict(self) -> str:
+        best = self.best_within_budget
+        if best is None:
+            return "no evaluation yet"
+        if self.first_full is not None and self.first_full.step <= (self.budget or best.step):
+            return f"full success at step {self.first_full.step}"
+        return f"no full success; best {best} (last {self.within_budget[-1]})"
 
     def stability(self) -> str:
         if self.first_full is None:
@@ -81,6 +102,8 @@ class RunSummary:
         first = (f"step {self.first_full.step}" if self.first_full else "not reached")
         out.append(f"  first full        {first}")
         out.append(f"  after it          {self.stability()}")
+        if self.budget is not None:
+            out.append(f"  within {self.budget:<10} {self.budget_verdict()}")
         out.append(f"  training wins     {self.training_wins} of {self.training_episodes}")
         if self.termination_step is not None:
             out.append(f"  termination       step {self.termination_step} (episode "
@@ -91,16 +114,21 @@ class RunSummary:
         return out
 
     def to_dict(self) -> dict:
-        return {**asdict(self), "held": self.held}
+        return {**asdict(self), "held": self.held,
+                "best_within_budget": (asdict(self.best_within_budget)
+                                       if self.best_within_budget else None)}
 
 
-def summarize_run(run_dir: str | Path, hold: float = 0.9) -> RunSummary:
+def summarize_run(run_dir: str | Path, hold: float = 0.9,
+                  budget: int | None = None) -> RunSummary:
     """Read ``run_dir``'s ``evaluations.csv``, ``episodes.csv`` and ``run_config.json``.
 
     An evaluation counts as full success only at ``k == n``; a screening evaluation of fewer
     episodes (``--eval-screen``) counts like any other, by its rate."""
     if not 0.0 < hold <= 1.0:
         raise ValueError(f"hold must be a success rate in (0, 1], got {hold}")
+    if budget is not None and budget <= 0:
+        raise ValueError(f"budget must be a positive number of env steps, got {budget}")
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise ValueError(f"{run_dir} is not a directory: pass a run directory of `autoserl "
@@ -114,7 +142,7 @@ def summarize_run(run_dir: str | Path, hold: float = 0.9) -> RunSummary:
              for r in read_rows(run_dir / "evaluations.csv")]
     summary = RunSummary(
         run_dir=str(run_dir), task=config.get("task", "?"), method=config.get("method", "?"),
-        seed=config.get("train", {}).get("seed"), hold=hold, evaluations=evals,
+        seed=config.get("train", {}).get("seed"), hold=hold, budget=budget, evaluations=evals,
         last_step=max([int(r["step"]) for r in episodes] + [e.step for e in evals]
                       + [int(r["step"]) for r in read_rows(run_dir / "learner.csv")]))
     for i, e in enumerate(evals):

@@ -95,7 +95,8 @@ def test_bad_input_names_the_problem(tmp_path):
 def test_the_command_prints_each_run_and_writes_json(tmp_path):
     out = subprocess.run(
         [str(BIN / "autoserl"), "summary", str(RESULTS / "plug_seed41_avx512_8000"),
-         str(RESULTS / "usb_seed41_avx512_6288"), "--json", str(tmp_path / "s.json")],
+         str(RESULTS / "usb_seed41_avx512_6288"), "--json", str(tmp_path / "s.json"),
+         "--budget", "5000"],
         capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert "first full        step 7061" in out.stdout
@@ -103,6 +104,25 @@ def test_the_command_prints_each_run_and_writes_json(tmp_path):
     assert "step 280 (episode 2); won 0 of 20 training episodes after it" in out.stdout
     data = json.loads((tmp_path / "s.json").read_text())
     assert [d["held"] for d in data] == [True, None]
+    assert data[1]["best_within_budget"] == {"step": 2080, "successes": 3, "episodes": 50}
+    assert "within 5000       no full success; best " in out.stdout
     bad = subprocess.run([str(BIN / "autoserl"), "summary", str(tmp_path)],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "no episodes.csv rows" in bad.stderr
+
+
+def test_budget_says_whether_full_success_came_within_it():
+    within = summarize_run(RESULTS / "plug_seed40_8000", budget=5000)
+    assert within.budget_verdict() == "full success at step 4015"
+    assert str(within.best_within_budget) == "4015: 50/50"
+    assert "  within 5000       full success at step 4015" in within.lines()
+    # the same run judged at a budget before its first 50/50
+    early = summarize_run(RESULTS / "plug_seed40_8000", budget=4000)
+    assert [e.step for e in early.within_budget] == [1039, 2239, 3010]
+    assert early.budget_verdict() == "no full success; best 3010: 45/50 (last 3010: 45/50)"
+    # 11/50 came at step 5,080: within 5,000 the best is 3/50 at 2,080, not the later 0/50
+    usb = summarize_run(RESULTS / "usb_seed41_avx512_6288", budget=5000)
+    assert usb.budget_verdict() == "no full success; best 2080: 3/50 (last 4180: 0/50)"
+    assert summarize_run(RESULTS / "plug_seed40_8000").budget is None
+    with pytest.raises(ValueError, match="budget must be a positive number"):
+        summarize_run(RESULTS / "plug_seed40_8000", budget=0)

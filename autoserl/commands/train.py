@@ -306,7 +306,8 @@ def plot_curves(args: argparse.Namespace) -> int:
 def summary_command(args: argparse.Namespace) -> int:
     from autoserl.run_summary import summarize_run
 
-    summaries = [summarize_run(run_dir, hold=args.hold) for run_dir in args.run_dirs]
+    summaries = [summarize_run(run_dir, hold=args.hold, budget=args.budget)
+                 for run_dir in args.run_dirs]
     for summary in summaries:
         print("\n".join(summary.lines()))
     if args.json:
@@ -402,6 +403,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     su.add_argument("--hold", type=float, default=0.9,
                     help="success rate every evaluation after the first full success must keep "
                          "(default 0.9, the acceptance's 45/50)")
+    su.add_argument("--budget", type=int, metavar="STEPS",
+                    help="also say whether full success came within this many env steps, and "
+                         "the best evaluation within them (the acceptance's is 5000)")
     su.add_argument("--json", metavar="PATH", help="also write the summaries as JSON")
     su.set_defaults(func=summary_command)
 
