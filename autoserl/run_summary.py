@@ -77,8 +77,9 @@ class RunSummary:
         best = self.best_within_budget
         if best is None:
             return "no evaluation yet"
-        if self.first_full is not None and self.first_full.step <= (self.budget or best.step):
-            return f"full success at step {self.first_full.step}"
+        # the earliest of the best is the first full success whenever one came within budget
+        if best.successes == best.episodes > 0:
+            return f"full success at step {best.step}"
         return f"no full success; best {best} (last {self.within_budget[-1]})"
 
     def stability(self) -> str:
@@ -114,9 +115,9 @@ class RunSummary:
         return out
 
     def to_dict(self) -> dict:
+        best = self.best_within_budget
         return {**asdict(self), "held": self.held,
-                "best_within_budget": (asdict(self.best_within_budget)
-                                       if self.best_within_budget else None)}
+                "best_within_budget": asdict(best) if best else None}
 
 
 def summarize_run(run_dir: str | Path, hold: float = 0.9,
