@@ -5,11 +5,14 @@ won after it.
 
 These are the questions the issue's acceptance asks of every run (50/50 within a budget; once
 at 50/50, at or above 45/50 in every later evaluation), answered the same way for every run
-instead of read off the CSVs by hand. ``autoserl summary RUN [RUN ...]`` prints them.
+instead of read off the CSVs by hand. ``autoserl summary RUN [RUN ...]`` prints them, and for
+several runs of one task and method, how many of them did each (:func:`group_totals`): the
+acceptance asks "over three seeds", and a seed fixes one run only on one machine's kernels.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -73,12 +76,18 @@ class RunSummary:
         """The highest success rate within the budget, the earliest of equal ones."""
         return max(self.within_budget, key=lambda e: (e.rate, -e.step), default=None)
 
+    @property
+    def full_within_budget(self) -> bool:
+        """Whether an evaluation within the budget was a full success."""
+        best = self.best_within_budget
+        return best is not None and best.successes == best.episodes > 0
+
     def budget_verdict(self) -> str:
         best = self.best_within_budget
         if best is None:
             return "no evaluation yet"
         # the earliest of the best is the first full success whenever one came within budget
-        if best.successes == best.episodes > 0:
+        if self.full_within_budget:
             return f"full success at step {best.step}"
         return f"no full success; best {best} (last {self.within_budget[-1]})"
 
@@ -160,3 +169,47 @@ def summarize_run(run_dir: str | Path, hold: float = 0.9,
         summary.episodes_after_termination = len(later)
         summary.wins_after_termination = sum(r["success"] == "1" for r in later)
     return summary
+
+
+@dataclass
+class Totals:
+    """Several runs of one task and method counted together: how many reached full success (and
+    within the budget), and how many of those with a later evaluation held it."""
+
+    task: str
+    method: str
+    runs: list[RunSummary]
+
+    def lines(self) -> list[str]:
+        n = len(self.runs)
+        seeds = ", ".join("?" if r.seed is None else str(r.seed) for r in self.runs)
+        out = [f"{self.task}, {self.method}: {n} run{'s' * (n != 1)} "
+               f"(seed{'s' * (n != 1)} {seeds})"]
+        full = sorted(r.first_full.step for r in self.runs if r.first_full is not None)
+        steps = (f" (at step{'s' * (len(full) != 1)} {', '.join(map(str, full))})"
+                 if full else "")
+        out.append(f"  full success      {len(full)} of {n}{steps}")
+        for budget in sorted({r.budget for r in self.runs if r.budget is not None}):
+            judged = [r for r in self.runs if r.budget == budget]
+            reached = sum(r.full_within_budget for r in judged)
+            line = f"  within {budget:<10} {reached} of {len(judged)}"
+            bests = [(r.best_within_budget, r) for r in judged if r.best_within_budget]
+            if bests:
+                best, run = max(bests, key=lambda b: (b[0].rate, -b[0].step))
+                seed = "" if run.seed is None else f"seed {run.seed}, "
+                line += f"; best {best.successes}/{best.episodes} ({seed}step {best.step})"
+            out.append(line)
+        if full:
+            told = [r for r in self.runs if r.held is not None]
+            held = (f"{sum(bool(r.held) for r in told)} of {len(told)} with a later evaluation"
+                    if told else "no run has an evaluation after its first full success")
+            out.append(f"  held after it     {held}")
+        return out
+
+
+def group_totals(summaries: Sequence[RunSummary]) -> list[Totals]:
+    """The runs grouped by task and method, in the order each pair first appears."""
+    groups: dict[tuple[str, str], list[RunSummary]] = {}
+    for s in summaries:
+        groups.setdefault((s.task, s.method), []).append(s)
+    return [Totals(task, method, runs) for (task, method), runs in groups.items()]

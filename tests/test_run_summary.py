@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from autoserl.run_summary import summarize_run
+from autoserl.run_summary import group_totals, summarize_run
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "critics10_updates8"
 BIN = Path(sys.executable).parent
@@ -106,6 +106,9 @@ def test_the_command_prints_each_run_and_writes_json(tmp_path):
     assert [d["held"] for d in data] == [True, None]
     assert data[1]["best_within_budget"] == {"step": 2080, "successes": 3, "episodes": 50}
     assert "within 5000       no full success; best " in out.stdout
+    # two runs of different tasks: a totals block, one group per task
+    assert "totals\n  plug_insertion, autoserl: 1 run (seed 41)\n" in out.stdout
+    assert "    within 5000       0 of 1; best 3/50 (seed 41, step 2080)" in out.stdout
     bad = subprocess.run([str(BIN / "autoserl"), "summary", str(tmp_path)],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "no episodes.csv rows" in bad.stderr
@@ -126,3 +129,35 @@ def test_budget_says_whether_full_success_came_within_it():
     assert summarize_run(RESULTS / "plug_seed40_8000").budget is None
     with pytest.raises(ValueError, match="budget must be a positive number"):
         summarize_run(RESULTS / "plug_seed40_8000", budget=0)
+
+
+def test_totals_count_the_seeds_of_each_task_that_reached_and_held_full_success():
+    runs = ["plug_seed40_8000", "usb_seed41_avx512_6288", "plug_seed41_avx512_8000",
+            "plug_seed42_avx512_9000", "plug_seed43_avx512_8000"]
+    groups = group_totals([summarize_run(RESULTS / r, budget=5000) for r in runs])
+    assert [(g.task, len(g.runs)) for g in groups] == [("plug_insertion", 4),
+                                                        ("usb_insertion", 1)]
+    assert groups[0].lines() == [
+        "plug_insertion, autoserl: 4 runs (seeds 40, 41, 42, 43)",
+        "  full success      3 of 4 (at steps 4015, 7061, 8000)",
+        "  within 5000       1 of 4; best 50/50 (seed 40, step 4015)",
+        "  held after it     3 of 3 with a later evaluation",
+    ]
+    # no full success: no "held" line
+    assert groups[1].lines() == [
+        "usb_insertion, autoserl: 1 run (seed 41)",
+        "  full success      0 of 1",
+        "  within 5000       0 of 1; best 3/50 (seed 41, step 2080)",
+    ]
+
+
+def test_totals_name_a_run_that_fell_and_one_that_cannot_tell(fallen_run):
+    fell = summarize_run(fallen_run)  # 50/50 at 2000, then 30/50
+    last_only = summarize_run(RESULTS / "usb_seed40_10000")  # 50/50 at its last evaluation
+    assert last_only.first_full.step == 10000 and last_only.held is None
+    (totals,) = group_totals([fell, last_only])
+    assert totals.lines()[1:] == ["  full success      2 of 2 (at steps 2000, 10000)",
+                                  "  held after it     0 of 1 with a later evaluation"]
+    (alone,) = group_totals([last_only])
+    assert alone.lines()[-1] == ("  held after it     no run has an evaluation after its first "
+                                 "full success")

@@ -304,12 +304,16 @@ def plot_curves(args: argparse.Namespace) -> int:
 
 
 def summary_command(args: argparse.Namespace) -> int:
-    from autoserl.run_summary import summarize_run
+    from autoserl.run_summary import group_totals, summarize_run
 
     summaries = [summarize_run(run_dir, hold=args.hold, budget=args.budget)
                  for run_dir in args.run_dirs]
     for summary in summaries:
         print("\n".join(summary.lines()))
+    if len(summaries) > 1:
+        print("totals")
+        for totals in group_totals(summaries):
+            print("\n".join("  " + line for line in totals.lines()))
     if args.json:
         Path(args.json).write_text(json.dumps([s.to_dict() for s in summaries], indent=2))
     return 0
@@ -396,7 +400,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "summary", help="what runs came to: evaluations, first 50/50, held after it, termination",
         description=("Reads each run directory's CSV logs and prints its evaluations, the first "
                      "full success, whether every later evaluation kept --hold, when "
-                     "intervention termination fired and the training episodes won after it. "
+                     "intervention termination fired and the training episodes won after it; "
+                     "for several runs, how many of each task and method did each. "
                      "See autoserl.run_summary."))
     su.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
                     help="run directories written by `autoserl train` (or `autoserl-bench run`)")
