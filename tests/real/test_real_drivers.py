@@ -51,8 +51,12 @@ def test_servo_thread_interpolates_toward_each_target_at_125hz(ur5):
     calls = [c for c in robot.servo_calls]
     assert 15 <= len(calls) <= 30  # ~125 Hz for 0.2 s
     xs = np.array([c[1][0] for c in calls])
+    times = np.array([c[0] for c in calls])
     assert np.all(np.diff(xs) >= -1e-12)  # monotone, no jump
-    assert np.max(np.diff(xs)) < 0.01 / 12 * 1.6  # ~1/12.5 of the move per tick
+    # the ramp is in time (1 cm over the 0.1 s control period, 0.1 m/s), so a tick the
+    # scheduler delays steps further: bound each step by the ramp over the time between the
+    # two commands, plus one servo period for the gap between reading the clock and sending
+    assert np.all(np.diff(xs) <= 0.1 * (np.diff(times) + 1 / 125))
     np.testing.assert_allclose(arm.tcp_pose()[:3], target[:3], atol=1e-6)
     dt, lookahead, gain = calls[0][2]
     assert dt == pytest.approx(1 / 125) and lookahead == 0.1 and gain == 300.0
