@@ -213,3 +213,8 @@ def group_totals(summaries: Sequence[RunSummary]) -> list[Totals]:
     for s in summaries:
         groups.setdefault((s.task, s.method), []).append(s)
     return [Totals(task, method, runs) for (task, method), runs in groups.items()]
+
+
+def totals_lines(summaries: Sequence[RunSummary]) -> list[str]:
+    """The ``totals`` block ``autoserl summary`` prints after several runs."""
+    return ["totals"] + ["  " + line for t in group_totals(summaries) for line in t.lines()]

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from autoserl.run_summary import group_totals, summarize_run
+from autoserl.run_summary import group_totals, summarize_run, totals_lines
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "critics10_updates8"
 BIN = Path(sys.executable).parent
@@ -169,6 +169,5 @@ def test_the_results_page_quotes_the_totals_its_runs_give():
     listed = page.split("`autoserl summary` over these fourteen run directories (`")[1]
     runs = listed.split(" --budget 5000`")[0].split()
     assert len(runs) == 14
-    groups = group_totals([summarize_run(RESULTS / r, budget=5000) for r in runs])
-    block = "\n".join(["totals"] + ["  " + line for g in groups for line in g.lines()])
+    block = "\n".join(totals_lines([summarize_run(RESULTS / r, budget=5000) for r in runs]))
     assert f"```\n{block}\n```" in page

@@ -304,16 +304,14 @@ def plot_curves(args: argparse.Namespace) -> int:
 
 
 def summary_command(args: argparse.Namespace) -> int:
-    from autoserl.run_summary import group_totals, summarize_run
+    from autoserl.run_summary import summarize_run, totals_lines
 
     summaries = [summarize_run(run_dir, hold=args.hold, budget=args.budget)
                  for run_dir in args.run_dirs]
     for summary in summaries:
         print("\n".join(summary.lines()))
     if len(summaries) > 1:
-        print("totals")
-        for totals in group_totals(summaries):
-            print("\n".join("  " + line for line in totals.lines()))
+        print("\n".join(totals_lines(summaries)))
     if args.json:
         Path(args.json).write_text(json.dumps([s.to_dict() for s in summaries], indent=2))
     return 0
