@@ -367,8 +367,9 @@ def _cameras(items: Any, source: str) -> tuple[CameraConfig, ...]:
         for key in ("width", "height", "fps"):
             if t.has(key):
                 kw[key] = t.number(key, integer=True, low=1)
-        if t.has("max_frame_age"):
-            kw["max_frame_age"] = t.number("max_frame_age", low=0, low_open=True)
+        for key in ("max_frame_age", "first_frame_timeout"):
+            if t.has(key):
+                kw[key] = t.number(key, low=0, low_open=True)
         t.done()
         out.append(CameraConfig(name, _build(t, RealSenseConfig, **kw)))
     return tuple(out)

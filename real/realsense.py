@@ -5,6 +5,9 @@ cameras would swap silently). A background thread waits for frames and keeps onl
 already converted BGR → RGB, cropped and resized to the observation size, so the control loop's
 ``read()`` is a copy that never waits on USB. A frame older than ``max_frame_age`` raises
 :class:`~real.interfaces.DriverTimeout` (a dead stream must not feed the policy a frozen image).
+``connect()`` returns once the first frame is in, so the first observation after it has an
+image; a stream that delivers none within ``first_frame_timeout`` is a
+:class:`~real.interfaces.ConnectionLost`.
 
 ``pyrealsense2`` is imported at connect (pip package ``pyrealsense2``; it also needs
 ``libusb-1.0``). Tests pass a fake module.
@@ -35,6 +38,8 @@ class RealSenseConfig:
         crop: ``(x0, y0, x1, y1)`` pixels of the stream kept before resizing, or ``None``.
         size: ``(height, width)`` of the observation image.
         max_frame_age: seconds after which the newest frame counts as stale.
+        first_frame_timeout: seconds ``connect()`` waits for the first frame (a RealSense
+            usually streams within about a second of starting).
     """
 
     serial: str
@@ -44,6 +49,7 @@ class RealSenseConfig:
     crop: tuple[int, int, int, int] | None = None
     size: tuple[int, int] = (128, 128)
     max_frame_age: float = 0.25
+    first_frame_timeout: float = 5.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.serial, str) or not self.serial.isdigit():
@@ -61,6 +67,8 @@ class RealSenseConfig:
             raise ValueError(f"image size must be 8…1024 pixels a side, got {self.size}")
         if not self.max_frame_age > 0:
             raise ValueError(f"max_frame_age must be > 0 s, got {self.max_frame_age}")
+        if not self.first_frame_timeout > 0:
+            raise ValueError(f"first_frame_timeout must be > 0 s, got {self.first_frame_timeout}")
 
 
 def crop_and_resize(image: np.ndarray, crop: tuple[int, int, int, int] | None,
@@ -101,6 +109,7 @@ class RealSenseCamera(Camera):
         self._lock = threading.Lock()
         self._frame: np.ndarray | None = None
         self._frame_time = 0.0
+        self._first_frame = threading.Event()
         self._error: BaseException | None = None
         self.frames = 0
 
@@ -118,6 +127,8 @@ class RealSenseCamera(Camera):
             raise ConnectionLost(
                 f"no RealSense camera with serial {self.config.serial} (connected: "
                 f"{found or 'none'}); check the USB cable and the config's camera serials")
+        import cv2  # noqa: F401  (now, rather than on the stream thread's first frame)
+
         c = self.config
         pipeline = rs.pipeline()
         cfg = rs.config()
@@ -130,9 +141,18 @@ class RealSenseCamera(Camera):
                                  f"{c.width}x{c.height}@{c.fps} failed: {exc}") from exc
         self._pipeline = pipeline
         self._quit.clear()
+        self._first_frame.clear()
+        self._frame, self._error = None, None
         self._thread = threading.Thread(target=self._run, name=f"realsense-{c.serial}",
                                         daemon=True)
         self._thread.start()
+        if not self._first_frame.wait(c.first_frame_timeout):
+            error = self._error
+            self.disconnect()
+            raise ConnectionLost(
+                f"{self.name}: the colour stream started but no frame arrived within "
+                f"{c.first_frame_timeout:g} s (last error: {error!r}); check that the camera is "
+                f"on a USB 3 port and that no other program holds it")
 
     def _run(self) -> None:
         while not self._quit.is_set():
@@ -152,6 +172,7 @@ class RealSenseCamera(Camera):
                 self._frame = rgb
                 self._frame_time = self.clock()
                 self.frames += 1
+            self._first_frame.set()
 
     def read(self) -> np.ndarray:
         if self._pipeline is None:

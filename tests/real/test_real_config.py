@@ -73,6 +73,7 @@ def _with(path: str, value, base=BASE):
     ("cameras.0.serial", 130322270001, r"cameras\[0\]\.serial: must be a quoted string"),
     ("cameras.0.name", "wrist 1", r"cameras\[0\]\.name: must be an identifier"),
     ("cameras.0.crop", [0, 0, 700, 480], r"cameras\[0\]: RealSense crop"),
+    ("cameras.0.first_frame_timeout", 0, r"cameras\[0\]\.first_frame_timeout: must be in \(0"),
     ("episode.home_pose", [0, 0, 0.3, 1, 0, 0, 0.5], r"episode\.home_pose: quaternion"),
     ("episode.home_pose", [0, 0, 0.3, 1, 0, 0], r"episode\.home_pose: must be a list of 7"),
     ("episode.translation_low", [0.01, -0.04, -0.16], r"must contain the home pose"),

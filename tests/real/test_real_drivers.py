@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import queue
 import time
 import types
 
@@ -13,7 +14,7 @@ from hypothesis import strategies as st
 
 from autoserl.pose import quat_from_rotvec, rotation_distance
 from real.fakes.rtde import FakeURRobot
-from real.interfaces import ConnectionLost, DriverTimeout, MissingDriverPackage
+from real.interfaces import ConnectionLost, DriverTimeout, MissingDriverPackage, NotConnected
 from real.realsense import RealSenseCamera, RealSenseConfig, crop_and_resize
 from real.spacemouse import SpaceMouseConfig, SpaceMouseTeleop, map_axes
 from real.ur5 import UR5Arm, UR5Config, pose_to_ur, ur_to_pose
@@ -137,86 +138,136 @@ def test_missing_franky_names_the_pip_package():
 # --- RealSense with a fake pyrealsense2 ----------------------------------------------------------
 
 
+class _FakeClock:
+    """The camera's clock, moved by the test: frame ages never depend on the scheduler."""
+
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+class _FakeFrame:
+    def __init__(self, img):
+        self.img = img
+
+    def __bool__(self):
+        return True
+
+    def get_data(self):
+        return self.img
+
+
+class _FakeFrames:
+    def __init__(self, img):
+        self.img = img
+
+    def get_color_frame(self):
+        return _FakeFrame(self.img)
+
+
+class _FakeDevice:
+    def __init__(self, serial):
+        self.serial = serial
+
+    def get_info(self, what):
+        return self.serial
+
+
+class _FakeStreamConfig:
+    def enable_device(self, serial):
+        self.serial = serial
+
+    def enable_stream(self, *args):
+        self.stream = args
+
+
+class _FakePipeline:
+    """Delivers a frame only when the test pushes one; on its timeout ``wait_for_frames``
+    raises as the real SDK does ("Frame didn't arrive within ...")."""
+
+    def __init__(self, pending: queue.Queue, started: dict):
+        self.pending, self.started = pending, started
+
+    def start(self, cfg):
+        self.started["serial"] = cfg.serial
+        self.started["stream"] = cfg.stream
+
+    def wait_for_frames(self, timeout_ms):
+        try:
+            return _FakeFrames(self.pending.get(timeout=timeout_ms / 1000))
+        except queue.Empty:
+            raise RuntimeError(f"Frame didn't arrive within {timeout_ms}") from None
+
+    def stop(self):
+        pass
+
+
 def _fake_rs(serials=("111", "222")):
-    rs = types.SimpleNamespace()
-    rs.camera_info = types.SimpleNamespace(serial_number="serial")
-    rs.stream = types.SimpleNamespace(color="color")
-    rs.format = types.SimpleNamespace(bgr8="bgr8")
-    started = {}
+    """A fake ``pyrealsense2``; ``rs.push(counter)`` makes the next frame, its blue channel
+    (BGR) set to ``counter``, so a test decides which frames exist instead of racing a stream."""
+    started: dict = {}
+    pending: queue.Queue = queue.Queue()
 
-    class Dev:
-        def __init__(self, s):
-            self.s = s
+    def push(counter: int) -> None:
+        img = np.zeros((480, 640, 3), np.uint8)
+        img[:, :, 0] = counter
+        pending.put(img)
 
-        def get_info(self, what):
-            return self.s
-
-    class Context:
-        def query_devices(self):
-            return [Dev(s) for s in serials]
-
-    class Config:
-        def enable_device(self, s):
-            self.serial = s
-
-        def enable_stream(self, *args):
-            self.stream = args
-
-    class Frame:
-        def __init__(self, img):
-            self.img = img
-
-        def __bool__(self):
-            return True
-
-        def get_data(self):
-            return self.img
-
-    class Frames:
-        def __init__(self, img):
-            self.img = img
-
-        def get_color_frame(self):
-            return Frame(self.img)
-
-    class Pipeline:
-        def __init__(self):
-            self.n = 0
-
-        def start(self, cfg):
-            started["serial"] = cfg.serial
-            started["stream"] = cfg.stream
-
-        def wait_for_frames(self, timeout_ms):
-            time.sleep(0.005)
-            self.n += 1
-            img = np.zeros((480, 640, 3), np.uint8)
-            img[:, :, 0] = self.n % 256  # blue channel counts frames (BGR)
-            return Frames(img)
-
-        def stop(self):
-            pass
-
-    rs.context, rs.config, rs.pipeline = Context, Config, Pipeline
+    rs = types.SimpleNamespace(
+        camera_info=types.SimpleNamespace(serial_number="serial"),
+        stream=types.SimpleNamespace(color="color"),
+        format=types.SimpleNamespace(bgr8="bgr8"),
+        context=lambda: types.SimpleNamespace(
+            query_devices=lambda: [_FakeDevice(s) for s in serials]),
+        config=_FakeStreamConfig,
+        pipeline=lambda: _FakePipeline(pending, started),
+        push=push)
     return rs, started
+
+
+def _wait_for_frames(cam: RealSenseCamera, n: int) -> None:
+    """Until the stream thread has taken in ``n`` frames, however long a busy machine delays it."""
+    deadline = time.monotonic() + 10.0
+    while cam.frames < n:
+        assert time.monotonic() < deadline, f"the stream thread took in {cam.frames} of {n} frames"
+        time.sleep(0.005)
 
 
 def test_realsense_selects_by_serial_and_keeps_the_newest_frame():
     rs, started = _fake_rs()
-    cam = RealSenseCamera(RealSenseConfig(serial="222", crop=(80, 0, 560, 480)), rs_module=rs)
-    cam.connect()
+    clock = _FakeClock()
+    cam = RealSenseCamera(RealSenseConfig(serial="222", crop=(80, 0, 560, 480)), rs_module=rs,
+                          clock=clock)
+    rs.push(1)
+    cam.connect()  # returns once the first frame is in
     try:
         assert started["serial"] == "222" and started["stream"][1:4] == (640, 480, "bgr8")
-        time.sleep(0.1)
         a = cam.read()
-        # the next frame, however long a loaded machine keeps the stream thread waiting
-        deadline = time.monotonic() + 5.0
-        b = cam.read()
-        while b[0, 0, 2] == a[0, 0, 2] and time.monotonic() < deadline:
-            time.sleep(0.01)
-            b = cam.read()
         assert a.shape == (128, 128, 3) and a.dtype == np.uint8
-        assert b[0, 0, 2] > a[0, 0, 2]  # newer frame; BGR → RGB put the counter in channel 2
+        assert a[0, 0, 2] == 1 and a[0, 0, 0] == 0  # BGR → RGB put the counter in channel 2
+        for counter in (2, 3, 4):
+            rs.push(counter)
+        _wait_for_frames(cam, 4)
+        assert cam.read()[0, 0, 2] == 4  # the newest of the frames that arrived between reads
+        assert cam.read()[0, 0, 2] == 4  # read() copies; it does not wait for a new frame
+    finally:
+        cam.disconnect()
+
+
+def test_realsense_without_a_first_frame_fails_to_connect_and_stops_the_stream():
+    rs, _ = _fake_rs()
+    cam = RealSenseCamera(RealSenseConfig(serial="111", first_frame_timeout=0.3), rs_module=rs)
+    with pytest.raises(ConnectionLost, match=r"no frame arrived within 0.3 s.*USB 3"):
+        cam.connect()
+    assert not cam.is_connected and not cam._thread.is_alive()
+    with pytest.raises(NotConnected):
+        cam.read()
+    rs.push(5)  # the stream comes up: a second connect works
+    cam.connect()
+    try:
+        assert cam.read()[0, 0, 2] == 5
     finally:
         cam.disconnect()
 
@@ -229,14 +280,19 @@ def test_realsense_unknown_serial_lists_the_connected_ones():
 
 def test_realsense_stale_frame_is_a_timeout():
     rs, _ = _fake_rs()
-    cam = RealSenseCamera(RealSenseConfig(serial="111", max_frame_age=0.05), rs_module=rs)
+    clock = _FakeClock()
+    cam = RealSenseCamera(RealSenseConfig(serial="111", max_frame_age=0.05), rs_module=rs,
+                          clock=clock)
+    rs.push(7)
     cam.connect()
-    time.sleep(0.05)
-    cam._quit.set()  # the stream dies
-    time.sleep(0.15)
-    with pytest.raises(DriverTimeout, match="ms old"):
-        cam.read()
-    cam.disconnect()
+    try:
+        clock.t += 0.04
+        assert cam.read()[0, 0, 2] == 7  # 40 ms old: still fresh
+        clock.t += 0.02  # the stream has died: no frame for 60 ms
+        with pytest.raises(DriverTimeout, match="newest frame is 60 ms old"):
+            cam.read()
+    finally:
+        cam.disconnect()
 
 
 def test_crop_and_resize():
