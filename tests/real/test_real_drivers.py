@@ -148,23 +148,20 @@ class _FakeClock:
         return self.t
 
 
-class _FakeFrame:
+class _FakeFrames:
+    """A frameset of one colour frame, which it is itself (``get_data``, truthy when present)."""
+
     def __init__(self, img):
         self.img = img
+
+    def get_color_frame(self):
+        return self
 
     def __bool__(self):
         return True
 
     def get_data(self):
         return self.img
-
-
-class _FakeFrames:
-    def __init__(self, img):
-        self.img = img
-
-    def get_color_frame(self):
-        return _FakeFrame(self.img)
 
 
 class _FakeDevice:
