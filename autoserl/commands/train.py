@@ -317,6 +317,16 @@ def summary_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def compare_command(args: argparse.Namespace) -> int:
+    from autoserl.run_compare import compare_runs
+
+    comparison = compare_runs(args.reference, args.run_dir)
+    print("\n".join(comparison.lines()))
+    if args.json:
+        Path(args.json).write_text(json.dumps(comparison.to_dict(), indent=2))
+    return 0 if comparison.same_path else 1
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train SERL or AutoSERL on a task",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -411,6 +421,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                          "the best evaluation within them (the acceptance's is 5000)")
     su.add_argument("--json", metavar="PATH", help="also write the summaries as JSON")
     su.set_defaults(func=summary_command)
+
+    co = sub.add_parser(
+        "compare", help="whether a run took the same path as a reference run (reproduction)",
+        description=("Compares two run directories' CSV logs row by row (episodes, "
+                     "interventions, evaluations, learner losses; timings left out), up to the "
+                     "shorter budget of the two, and prints how far they agree, the first row "
+                     "and column that differ, the settings that differ and the CPU kernel level "
+                     "each ran on. Exits 0 when every compared row is equal, 1 otherwise. "
+                     "See autoserl.run_compare."))
+    co.add_argument("reference", help="the run to reproduce (a published run directory)")
+    co.add_argument("run_dir", help="the run that should follow it")
+    co.add_argument("--json", metavar="PATH", help="also write the comparison as JSON")
+    co.set_defaults(func=compare_command)
 
     t = sub.add_parser("tasks", help="list the tasks `autoserl train --task` accepts")
     t.set_defaults(func=lambda args: print("\n".join(tasks.task_names())) or 0)

@@ -1,0 +1,139 @@
+"""``autoserl compare``: against run directories the trainer wrote (docs/results and two short
+kinematic runs), and against edited copies for the differences they lack."""
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from autoserl.cli import main
+from autoserl.run_compare import compare_runs
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "critics10_updates8"
+BIN = Path(sys.executable).parent
+
+
+def _rewrite(path: Path, row: int, column: str, value: str) -> None:
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    rows[row][column] = value
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def test_a_run_and_its_snapshot_at_5000_steps_are_one_path():
+    # plug_seed40_5000 is the same run as plug_seed40_8000, copied when it stood at step 5,000;
+    # its final evaluation at step 5,000 is one the longer run never played, so is not compared
+    c = compare_runs(RESULTS / "plug_seed40_8000", RESULTS / "plug_seed40_5000")
+    assert c.same_path and c.difference is None and c.settings == []
+    assert c.limit == 5000
+    assert c.rows == {"episodes.csv": 64, "interventions.csv": 71, "evaluations.csv": 4,
+                      "learner.csv": 48}
+    assert c.agreed_to_step == 4961
+    assert c.lines()[-1] == ("  verdict           the same path, every compared row equal to "
+                             "step 4961")
+
+
+def test_one_seed_on_other_kernels_parts_at_the_first_learner_losses():
+    c = compare_runs(RESULTS / "plug_seed41_7000", RESULTS / "plug_seed41_avx512_8000")
+    assert not c.same_path and c.settings == []
+    d = c.difference
+    assert (d.log, d.row, d.step, d.column) == ("learner.csv", 1, 200, "critic_loss")
+    assert d.reference != d.run and abs(float(d.reference) - float(d.run)) < 1e-6
+    # the episode that was running at step 200 was logged at its end, so only the first agrees
+    assert c.agreed_to_step == 142 and c.rows["episodes.csv"] == 1
+    assert "another path: the runs agree to step 142, then part" in "\n".join(c.lines())
+
+
+def test_the_first_difference_is_the_earliest_step_of_any_log(tmp_path):
+    ref = RESULTS / "usb_seed44_avx512_9000"
+    run = tmp_path / "run"
+    shutil.copytree(ref, run)
+    # timings differ on every machine: a copy with other wall times is the same path
+    _rewrite(run / "episodes.csv", 0, "wall_time", "1.0")
+    _rewrite(run / "learner.csv", 0, "updates_per_s", "99.0")
+    assert compare_runs(ref, run).same_path
+    _rewrite(run / "evaluations.csv", 1, "successes", "3")
+    _rewrite(run / "episodes.csv", 12, "return", "0.5")
+    c = compare_runs(ref, run)
+    episodes = list(csv.DictReader(open(ref / "episodes.csv", newline="")))
+    evaluations = list(csv.DictReader(open(ref / "evaluations.csv", newline="")))
+    first = min(int(episodes[12]["step"]), int(evaluations[1]["step"]))
+    assert c.difference.step == first
+    expected = (("episodes.csv", 13, "return", episodes[12]["return"], "0.5")
+                if first == int(episodes[12]["step"])
+                else ("evaluations.csv", 2, "successes", evaluations[1]["successes"], "3"))
+    d = c.difference
+    assert (d.log, d.row, d.column, d.reference, d.run) == expected
+    assert 0 < c.agreed_to_step < first
+    # machine.jsonl: both ran on the AVX-512 EPYC; no kernel note when the levels agree
+    assert c.run_machines == c.reference_machines == ["AMD EPYC (family 25, model 17), AVX512"]
+    assert "kernel levels differ" not in "\n".join(c.lines())
+
+
+def test_settings_that_differ_are_named_and_other_kernels_noted(tmp_path):
+    ref = RESULTS / "usb_seed44_avx512_9000"
+    run = tmp_path / "run"
+    shutil.copytree(ref, run)
+    config = json.loads((run / "run_config.json").read_text())
+    config["train"]["total_steps"] = 3000  # the budget alone changes no path
+    config["sac"]["critic_ensemble_size"] = 2
+    (run / "run_config.json").write_text(json.dumps(config))
+    entry = json.loads((run / "machine.jsonl").read_text().splitlines()[0])
+    entry["torch_cpu_capability"] = "AVX2"
+    (run / "machine.jsonl").write_text(json.dumps(entry) + "\n")
+    _rewrite(run / "learner.csv", 3, "critic_loss", "0.5")
+    c = compare_runs(ref, run)
+    assert c.limit == 3000 and c.settings == [("sac.critic_ensemble_size", 10, 2)]
+    text = "\n".join(c.lines())
+    assert "setting differs   sac.critic_ensemble_size: 10 in the reference, 2 here" in text
+    assert "the kernel levels differ" in text
+
+
+def _short_run(run_dir: Path, seed: int, steps: int) -> Path:
+    assert main(["train", "--task", "kinematic_insertion", "--run-dir", str(run_dir), "--steps",
+                 str(steps), "--seed", str(seed), "--eval-every", "0", "--learning-starts", "40",
+                 "--log-every", "50", "--sac-batch-size", "32", "--no-sac-compile",
+                 "--no-progress"]) == 0
+    return run_dir
+
+
+def test_the_trainer_repeats_a_seed_and_not_another(tmp_path):
+    reference = _short_run(tmp_path / "ref", seed=3, steps=300)
+    again = compare_runs(reference, _short_run(tmp_path / "again", seed=3, steps=200))
+    assert again.same_path and again.limit == 200 and again.settings == []
+    assert again.rows["learner.csv"] >= 3 and again.rows["episodes.csv"] >= 1
+    other = compare_runs(reference, _short_run(tmp_path / "other", seed=4, steps=200))
+    assert not other.same_path
+    assert ("train.seed", 3, 4) in other.settings
+
+
+def test_the_command_exits_by_the_verdict_and_names_bad_input(tmp_path):
+    def compare(*args):
+        return subprocess.run([str(BIN / "autoserl"), "compare", *map(str, args)],
+                              capture_output=True, text=True, timeout=120)
+
+    same = compare(RESULTS / "plug_seed40_8000", RESULTS / "plug_seed40_5000", "--json",
+                   tmp_path / "c.json")
+    assert same.returncode == 0, same.stderr
+    assert "the same path, every compared row equal to step 4961" in same.stdout
+    assert json.loads((tmp_path / "c.json").read_text())["same_path"] is True
+    parted = compare(RESULTS / "plug_seed41_7000", RESULTS / "plug_seed41_avx512_8000")
+    assert parted.returncode == 1
+    assert "first difference  learner.csv row 1 (step 200): critic_loss" in parted.stdout
+    bad = compare(RESULTS / "plug_seed40_8000", tmp_path)
+    assert bad.returncode == 2 and "has no episodes.csv" in bad.stderr
+
+
+@pytest.mark.parametrize("missing", ["reference", "run"])
+def test_a_directory_without_logs_is_refused(tmp_path, missing):
+    args = {"reference": RESULTS / "plug_seed40_8000", "run": RESULTS / "plug_seed40_5000"}
+    args[missing] = tmp_path
+    with pytest.raises(ValueError, match=r"has no episodes.csv: pass a run directory"):
+        compare_runs(args["reference"], args["run"])
