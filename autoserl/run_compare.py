@@ -6,8 +6,9 @@ config and seed, then compare the two run directories row by row. ``autoserl com
 RUN`` prints how far they agree and, where they part, the first log row and column that
 differ, with the kernel levels each ran on.
 
-Only rows logged before either run's budget stopped it are compared: a run of 5,000 steps ends
-with an evaluation at step 5,000 that a run of 8,000 never plays, and that is no divergence.
+Only rows logged before the shorter run's budget stopped it are compared: a run of 5,000 steps
+ends with an evaluation at step 5,000 that a run of 8,000 never plays, and that is no
+divergence. Two runs of one budget are compared to their last rows.
 Timings (``wall_time``, steps per second) differ on every machine and are left out.
 """
 
@@ -52,7 +53,8 @@ class RunComparison:
 
     reference: str
     run: str
-    #: rows at this env step or later are not compared (the shorter budget of the two)
+    #: rows at this env step or later are not compared: the shorter budget of the two, or one
+    #: past the budget both runs had
     limit: int
     rows: dict[str, int] = field(default_factory=dict)
     #: the largest env step of a compared row that agreed
@@ -74,7 +76,7 @@ class RunComparison:
         out.append(f"  reference ran on  {'; '.join(self.reference_machines) or 'not recorded'}")
         out.append(f"  this ran on       {'; '.join(self.run_machines) or 'not recorded'}")
         counted = ", ".join(f"{log.removesuffix('.csv')} {n}" for log, n in self.rows.items())
-        out.append(f"  rows compared     {counted} (before step {self.limit})")
+        out.append(f"  rows compared     {counted} (to step {self.limit - 1})")
         if self.difference is not None:
             agreed = (f"agree to step {self.agreed_to_step}, then part"
                       if self.agreed_to_step else "part from the first row")
@@ -147,8 +149,10 @@ def compare_runs(reference: str | Path, run: str | Path) -> RunComparison:
     """Compare ``run``'s logs with ``reference``'s row by row, timings left out."""
     ref_dir, run_dir = _run_dir(reference), _run_dir(run)
     ref_config, run_config = read_run_config(ref_dir), read_run_config(run_dir)
-    result = RunComparison(reference=str(ref_dir), run=str(run_dir),
-                           limit=min(_budget(ref_dir, ref_config), _budget(run_dir, run_config)),
+    budgets = _budget(ref_dir, ref_config), _budget(run_dir, run_config)
+    # two runs of one budget both played its final rows; otherwise only the longer did
+    limit = min(budgets) + (budgets[0] == budgets[1])
+    result = RunComparison(reference=str(ref_dir), run=str(run_dir), limit=limit,
                            reference_machines=_machines(ref_dir), run_machines=_machines(run_dir))
     ref_flat, run_flat = _flatten(ref_config), _flatten(run_config)
     for key in sorted(set(ref_flat) | set(run_flat)):

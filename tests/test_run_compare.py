@@ -40,6 +40,28 @@ def test_a_run_and_its_snapshot_at_5000_steps_are_one_path():
                              "step 4961")
 
 
+def test_seed_40_on_an_avx2_epyc_is_the_12_18_run_row_for_row():
+    # the results page's claim: the acceptance's plug run, trained again on another machine
+    c = compare_runs(RESULTS / "plug_seed40_5000", RESULTS / "plug_seed40_avx2_5000")
+    assert c.same_path and c.settings == [] and c.agreed_to_step == 5000
+    assert c.rows == {"episodes.csv": 64, "interventions.csv": 71, "evaluations.csv": 5,
+                      "learner.csv": 49}
+    assert c.reference_machines == [] and c.run_machines == ["AMD EPYC (family 25, model 1), "
+                                                             "AVX2"]
+
+
+def test_two_runs_of_one_budget_are_compared_to_their_final_evaluation(tmp_path):
+    ref = RESULTS / "plug_seed40_5000"
+    shutil.copytree(ref, tmp_path / "run")
+    c = compare_runs(ref, tmp_path / "run")
+    assert c.same_path and c.limit == 5001
+    assert c.rows["evaluations.csv"] == 5 and c.agreed_to_step == 5000
+    _rewrite(tmp_path / "run" / "evaluations.csv", 4, "successes", "50")
+    d = compare_runs(ref, tmp_path / "run").difference
+    assert (d.log, d.row, d.step, d.column, d.reference, d.run) == (
+        "evaluations.csv", 5, 5000, "successes", "49", "50")
+
+
 def test_one_seed_on_other_kernels_parts_at_the_first_learner_losses():
     c = compare_runs(RESULTS / "plug_seed41_7000", RESULTS / "plug_seed41_avx512_8000")
     assert not c.same_path and c.settings == []
