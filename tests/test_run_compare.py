@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from autoserl.cli import main
+from autoserl.plots import read_rows
 from autoserl.run_compare import compare_runs
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "critics10_updates8"
@@ -18,8 +19,7 @@ BIN = Path(sys.executable).parent
 
 
 def _rewrite(path: Path, row: int, column: str, value: str) -> None:
-    with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
+    rows = read_rows(path)
     rows[row][column] = value
     with open(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -84,8 +84,7 @@ def test_the_first_difference_is_the_earliest_step_of_any_log(tmp_path):
     _rewrite(run / "evaluations.csv", 1, "successes", "3")
     _rewrite(run / "episodes.csv", 12, "return", "0.5")
     c = compare_runs(ref, run)
-    episodes = list(csv.DictReader(open(ref / "episodes.csv", newline="")))
-    evaluations = list(csv.DictReader(open(ref / "evaluations.csv", newline="")))
+    episodes, evaluations = read_rows(ref / "episodes.csv"), read_rows(ref / "evaluations.csv")
     first = min(int(episodes[12]["step"]), int(evaluations[1]["step"]))
     assert c.difference.step == first
     expected = (("episodes.csv", 13, "return", episodes[12]["return"], "0.5")
