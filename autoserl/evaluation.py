@@ -10,7 +10,7 @@ it is given.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -20,11 +20,38 @@ EVAL_POLICIES = ("deterministic", "sampled")
 #: an action component at or beyond this magnitude (of the normalized [-1, 1]) is "saturated"
 SATURATED = 0.95
 
+#: an episode's last steps whose progress stayed within this (m) of its final progress are
+#: "stalled": a jammed insertion sits still at one depth for most of its 300 steps
+STALL_TOLERANCE = 1e-4
+
+#: the columns of :meth:`EvalResult.episode_rows` (and of ``eval_episodes.csv``)
+EPISODE_COLUMNS = ("episode", "seed", "success", "length", "return", "final_progress",
+                   "lateral_offset", "stalled_steps", "contact_force", "clutter_contacts",
+                   "box_clipped", "action_saturation")
+
 
 def finite_mean(values: list[float]) -> float:
     """Mean of the finite values (NaN marks an env that does not report one); NaN if none."""
     finite = [v for v in values if np.isfinite(v)]
     return float(np.mean(finite)) if finite else float("nan")
+
+
+def rounded(value: float, digits: int) -> float | None:
+    """``value`` rounded, or ``None`` (an empty CSV cell, JSON ``null``) when it is NaN."""
+    return round(float(value), digits) if np.isfinite(value) else None
+
+
+def stalled_steps(progress: Sequence[float], tolerance: float = STALL_TOLERANCE) -> int:
+    """How many of an episode's last steps (the last one included) ended with ``progress``
+    within ``tolerance`` of its final value; 0 for an env that reports no progress."""
+    if not len(progress) or not np.isfinite(progress[-1]):
+        return 0
+    final, count = progress[-1], 0
+    for value in reversed(progress):
+        if not abs(value - final) <= tolerance:
+            break
+        count += 1
+    return count
 
 
 @dataclass
@@ -48,6 +75,14 @@ class EvalResult:
     #: per episode, the share of action components at ``|a| >= SATURATED``: an actor that
     #: climbs its critic's extrapolation ends at the squashing bounds
     action_saturation: list[float] = field(default_factory=list)
+    #: per episode: its reset seed, whether it succeeded, the task's ``info["lateral_offset"]``
+    #: (m) and ``info["contact_force"]`` (N) at its end (NaN for an env without them), and its
+    #: :func:`stalled_steps`
+    seeds: list[int] = field(default_factory=list)
+    success: list[bool] = field(default_factory=list)
+    lateral_offset: list[float] = field(default_factory=list)
+    contact_force: list[float] = field(default_factory=list)
+    stalled_steps: list[int] = field(default_factory=list)
 
     @property
     def success_rate(self) -> float:
@@ -68,6 +103,47 @@ class EvalResult:
     @property
     def mean_clutter_contacts(self) -> float:
         return float(np.mean(self.clutter_contacts)) if self.clutter_contacts else 0.0
+
+    def episode_rows(self) -> list[dict[str, Any]]:
+        """One row per episode played, with the :data:`EPISODE_COLUMNS` (NaN as ``None``)."""
+        columns = (self.seeds, self.success, self.lengths, self.returns, self.final_progress,
+                   self.lateral_offset, self.stalled_steps, self.contact_force,
+                   self.clutter_contacts, self.box_clipped, self.action_saturation)
+        rows = []
+        for episode, values in enumerate(zip(*columns)):
+            row = dict(zip(EPISODE_COLUMNS, (episode, *values)))
+            row["success"] = int(row["success"])
+            for key in ("final_progress", "lateral_offset", "contact_force"):
+                row[key] = rounded(row[key], 6)
+            for key in ("box_clipped", "action_saturation"):
+                row[key] = round(row[key], 4)
+            rows.append(row)
+        return rows
+
+    def describe_failures(self, limit: int = 10) -> list[str]:
+        """A line for each failed episode (the first ``limit``): how long it ran, where it
+        ended and whether it sat still there, so a near miss reads apart from a lost policy."""
+        lines = []
+        for row in self.episode_rows():
+            if row["success"]:
+                continue
+            if len(lines) == limit:
+                lines.append(f"... and {self.episodes - self.successes - limit} more")
+                break
+            parts = [f"{row['length']} step{'' if row['length'] == 1 else 's'}"]
+            if row["final_progress"] is not None:
+                parts.append(f"final progress {row['final_progress'] * 1000:.1f} mm, within "
+                             f"{STALL_TOLERANCE * 1000:.1f} mm of it for the last "
+                             f"{row['stalled_steps']} steps")
+            if row["lateral_offset"] is not None:
+                parts.append(f"lateral offset {row['lateral_offset'] * 1000:.2f} mm")
+            if row["contact_force"] is not None:
+                parts.append(f"contact force {row['contact_force']:.1f} N")
+            parts.append(f"clutter touched on {row['clutter_contacts']} steps")
+            parts.append(f"box clipped {row['box_clipped']:.0%} of steps")
+            lines.append(f"episode {row['episode']} (reset seed {row['seed']}): "
+                         + ", ".join(parts))
+        return lines
 
     def __str__(self) -> str:
         mean_len = float(np.mean(self.lengths)) if self.lengths else float("nan")
@@ -121,8 +197,10 @@ def evaluate(
     require_no_intervention(env, "evaluation")
     result = EvalResult(0, episodes)
     for ep in range(episodes):
-        obs, _ = env.reset(seed=episode_seed(seed, ep))
+        reset_seed = episode_seed(seed, ep)
+        obs, _ = env.reset(seed=reset_seed)
         total, steps, clipped, saturated, info = 0.0, 0, 0, 0.0, {}
+        progress_per_step: list[float] = []
         while True:
             action = policy(obs)
             magnitudes = np.abs(np.asarray(action, dtype=np.float64))
@@ -131,9 +209,16 @@ def evaluate(
             steps += 1
             clipped += int(bool(info.get("position_clipped", False)))
             saturated += float(np.mean(magnitudes >= SATURATED)) if magnitudes.size else 0.0
+            progress_per_step.append(float(info.get("progress", float("nan"))))
             if terminated or truncated:
                 break
-        result.successes += int(bool(info.get("success")))
+        success = bool(info.get("success"))
+        result.successes += int(success)
+        result.seeds.append(reset_seed)
+        result.success.append(success)
+        result.lateral_offset.append(float(info.get("lateral_offset", float("nan"))))
+        result.contact_force.append(float(info.get("contact_force", float("nan"))))
+        result.stalled_steps.append(stalled_steps(progress_per_step))
         result.lengths.append(steps)
         result.returns.append(total)
         result.clutter_contacts.append(int(info.get("clutter_contacts", 0)))

@@ -25,6 +25,8 @@ from autoserl.plots import read_rows, read_run_config
 #: the logs compared, in the order a reader wants the first difference: what happened in the
 #: episodes before what the learner logged
 LOGS = ("episodes.csv", "interventions.csv", "evaluations.csv", "learner.csv")
+#: logs compared when both runs wrote them (runs of older code did not)
+OPTIONAL_LOGS = ("eval_episodes.csv",)
 TIMING_COLUMNS = frozenset({"wall_time", "env_steps_per_s", "updates_per_s"})
 #: settings that end or show a run without changing its path
 PATH_NEUTRAL_SETTINGS = frozenset({"train.total_steps", "train.progress"})
@@ -164,7 +166,9 @@ def compare_runs(reference: str | Path, run: str | Path) -> RunComparison:
 
     first: Difference | None = None
     agreed: list[int] = []
-    for log in LOGS:
+    both_wrote = [log for log in OPTIONAL_LOGS
+                  if (ref_dir / log).is_file() and (run_dir / log).is_file()]
+    for log in (*LOGS, *both_wrote):
         ref_rows = before_limit(read_rows(ref_dir / log))
         run_rows = before_limit(read_rows(run_dir / log))
         compared = 0

@@ -38,7 +38,14 @@ from autoserl import machine
 from autoserl.actor_learner import Learner, ThreadLearner
 from autoserl.checkpoint import find_checkpoint, load_checkpoint, save_checkpoint
 from autoserl.demo import Demonstration
-from autoserl.evaluation import EVAL_POLICIES, EvalResult, episode_seed, evaluate
+from autoserl.evaluation import (
+    EPISODE_COLUMNS,
+    EVAL_POLICIES,
+    EvalResult,
+    episode_seed,
+    evaluate,
+    rounded,
+)
 from autoserl.intervention import AutoIntervention, InterventionConfig, InterventionWrapper
 from autoserl.intervention.segments import SegmentRecorder
 from autoserl.learner import DemoBuffer, MixedSampler, ReplayBuffer, SACAgent, SACConfig
@@ -210,15 +217,13 @@ EPISODE_FIELDS = ["step", "episode", "return", "length", "success", "window_step
 EVAL_FIELDS = ["step", "episode", "successes", "episodes", "success_rate", "mean_length",
                "wall_time", "mean_clutter_contacts", "mean_final_progress", "box_clipped",
                "action_saturation"]
+#: one row per episode of every evaluation: the run's step, which evaluation (0 the first, as
+#: ``autoserl eval --index`` counts) and the episode's outcome
+EVAL_EPISODE_FIELDS = ["step", "evaluation", *EPISODE_COLUMNS]
 INTERVENTION_FIELDS = ["step", "episode", "kind", "start", "steps", "started_by", "ended_by",
                        "demo_start", "demo_end"]
 LEARNER_FIELDS = ["step", "updates", "critic_loss", "actor_loss", "temperature", "entropy",
                   "q_mean", "env_steps_per_s", "updates_per_s"]
-
-
-def _rounded(value: float, digits: int) -> float | None:
-    """``value`` rounded, or ``None`` (an empty CSV cell, JSON ``null``) when it is NaN."""
-    return round(value, digits) if np.isfinite(value) else None
 
 
 class Trainer:
@@ -329,7 +334,8 @@ class Trainer:
         self._wall_offset = float(state["wall_time"])
         if self.controller is not None:
             self.controller.load_state_dict(state["intervention"])
-        for name in ("episodes.csv", "evaluations.csv", "learner.csv", "interventions.csv"):
+        for name in ("episodes.csv", "evaluations.csv", "learner.csv", "interventions.csv",
+                     "eval_episodes.csv"):
             _truncate_csv(self.run_dir / name, self.step)
         return True
 
@@ -516,11 +522,11 @@ class Trainer:
                "mean_length": float(np.mean(result.lengths)),
                "wall_time": round(self._elapsed(), 2),
                "mean_clutter_contacts": result.mean_clutter_contacts,
-               "mean_final_progress": _rounded(result.mean_final_progress, 5),
-               "box_clipped": _rounded(result.mean_box_clipped, 4),
-               "action_saturation": _rounded(result.mean_action_saturation, 4)}
+               "mean_final_progress": rounded(result.mean_final_progress, 5),
+               "box_clipped": rounded(result.mean_box_clipped, 4),
+               "action_saturation": rounded(result.mean_action_saturation, 4)}
+        logs.evaluation(row, len(self.evaluations), result)
         self.evaluations.append(row)
-        logs.evaluation(row)
         log.info("step %d: evaluation %s", self.step, result)
 
 
@@ -535,6 +541,7 @@ class _RunLogs:
         self.evaluations = CsvLog(run_dir / "evaluations.csv", EVAL_FIELDS)
         self.learner = CsvLog(run_dir / "learner.csv", LEARNER_FIELDS)
         self.interventions = CsvLog(run_dir / "interventions.csv", INTERVENTION_FIELDS)
+        self.eval_episodes = CsvLog(run_dir / "eval_episodes.csv", EVAL_EPISODE_FIELDS)
         self.tb = _tensorboard(run_dir)
         self.bar = _progress(cfg, initial_step)
         self.rate = _Rate()
@@ -561,7 +568,9 @@ class _RunLogs:
                                  iv_per_ep=f"{np.mean(self.recent_interventions):.0f}",
                                  ep=row["episode"])
 
-    def evaluation(self, row: dict) -> None:
+    def evaluation(self, row: dict, index: int, result: EvalResult) -> None:
+        for episode in result.episode_rows():
+            self.eval_episodes.write({"step": row["step"], "evaluation": index, **episode})
         self.evaluations.write(row)
         _tb_write(self.tb, "eval", row, row["step"])
 
@@ -572,7 +581,8 @@ class _RunLogs:
 
     def close(self) -> None:
         self.close_bar()
-        for f in (self.episodes, self.evaluations, self.learner, self.interventions):
+        for f in (self.episodes, self.evaluations, self.learner, self.interventions,
+                  self.eval_episodes):
             f.close()
         if self.tb is not None:
             self.tb.close()

@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from autoserl.evaluation import evaluate
+from autoserl.evaluation import EPISODE_COLUMNS, episode_seed, evaluate, stalled_steps
 from autoserl.trainer import TrainConfig
 
 
@@ -66,6 +66,32 @@ def test_an_env_without_progress_or_a_safety_box_reports_nan_progress_and_no_cli
     assert result.box_clipped == [0.0] * 4 and result.action_saturation == [0.0] * 4
 
 
+def test_stalled_steps_count_the_last_steps_at_the_final_progress():
+    assert stalled_steps([-0.05, -0.01, 0.0101, 0.01, 0.01005]) == 3  # within 0.1 mm
+    assert stalled_steps([0.0, 0.001, 0.002]) == 1                    # still moving at the end
+    assert stalled_steps([0.004] * 7) == 7
+    assert stalled_steps([]) == 0 and stalled_steps([0.0, float("nan")]) == 0
+
+
+def test_each_episode_is_a_row_named_by_its_reset_seed_and_failures_are_listed():
+    result = evaluate(zero_policy, CoinEnv(p=0.5), episodes=12, seed=5)
+    rows = result.episode_rows()
+    assert [list(r) for r in rows] == [list(EPISODE_COLUMNS)] * 12
+    assert [r["episode"] for r in rows] == list(range(12))
+    assert [r["seed"] for r in rows] == [episode_seed(5, ep) for ep in range(12)]
+    assert [r["success"] for r in rows] == [int(r) for r in result.returns]
+    # CoinEnv reports no progress, offset or force: empty cells, not NaN
+    assert all(r["final_progress"] is r["lateral_offset"] is r["contact_force"] is None
+               for r in rows)
+    failed = [r for r in rows if not r["success"]]
+    assert len(failed) == 12 - result.successes > 2
+    lines = result.describe_failures(limit=2)
+    assert lines == [f"episode {r['episode']} (reset seed {r['seed']}): 1 step, clutter touched "
+                     f"on 0 steps, box clipped 0% of steps" for r in failed[:2]] \
+        + [f"... and {len(failed) - 2} more"]
+    assert evaluate(zero_policy, CoinEnv(p=1.0), episodes=3).describe_failures() == []
+
+
 def test_a_policy_pressing_into_the_safety_box_is_seen_as_saturated_and_clipped():
     """On the real plug task: full speed along +x reaches the box's +3 cm wall within a few
     steps and keeps pushing; a still policy never leaves the reset pose."""
@@ -81,6 +107,19 @@ def test_a_policy_pressing_into_the_safety_box_is_seen_as_saturated_and_clipped(
     assert pushed.action_saturation == [pytest.approx(1 / 6)]  # one of six components at 1.0
     assert pushed.box_clipped[0] >= 0.8                          # the wall from step 4 on
     assert still.action_saturation == [0.0] and still.box_clipped == [0.0]
-    # neither got near the socket: the plug ends ~14 cm above its entry face
+    # neither got near the socket: the plug ends ~14 cm above its entry face, touching nothing
     for result in (pushed, still):
         assert -0.16 < result.final_progress[0] < -0.10
+        assert result.contact_force == [0.0]
+    # off the insertion line by the box's 3 cm wall, or still on it (the reset is straight above)
+    assert 0.025 < pushed.lateral_offset[0] < 0.035 and still.lateral_offset[0] < 0.001
+    # the still arm holds its depth throughout; the pushed one dips while it speeds up sideways,
+    # then sits at one depth against the wall (14 of its 20 steps here)
+    assert still.stalled_steps == [20]
+    assert 10 <= pushed.stalled_steps[0] < 20
+    line = pushed.describe_failures()[0]
+    assert line.startswith(f"episode 0 (reset seed {episode_seed(0, 0)}): 20 steps, final "
+                           f"progress {pushed.final_progress[0] * 1000:.1f} mm, within 0.1 mm "
+                           f"of it for the last {pushed.stalled_steps[0]} steps, lateral offset ")
+    assert line.endswith("contact force 0.0 N, clutter touched on 0 steps, box clipped "
+                         f"{pushed.box_clipped[0]:.0%} of steps")

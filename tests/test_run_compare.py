@@ -117,6 +117,25 @@ def test_settings_that_differ_are_named_and_other_kernels_noted(tmp_path):
     assert "the kernel levels differ" in text
 
 
+def test_per_episode_evaluation_logs_are_compared_when_both_runs_wrote_them(tmp_path):
+    ref, run = tmp_path / "ref", tmp_path / "run"
+    for copy in (ref, run):
+        shutil.copytree(RESULTS / "plug_seed40_5000", copy)
+    assert "eval_episodes.csv" not in compare_runs(ref, run).rows  # older runs have none
+    step = int(read_rows(ref / "evaluations.csv")[1]["step"])
+    header = "step,evaluation,episode,seed,success,length\n"
+    for copy in (ref, run):
+        (copy / "eval_episodes.csv").write_text(
+            header + "".join(f"{step},1,{ep},{100 + ep},1,40\n" for ep in range(3)))
+    assert compare_runs(ref, run).rows["eval_episodes.csv"] == 3
+    _rewrite(run / "eval_episodes.csv", 2, "length", "300")
+    c = compare_runs(ref, run)
+    assert str(c.difference) == (f"eval_episodes.csv row 3 (step {step}): length 40 in the "
+                                 "reference, 300 here")
+    (ref / "eval_episodes.csv").unlink()  # only one run wrote it: nothing to compare
+    assert compare_runs(ref, run).same_path
+
+
 def _short_run(run_dir: Path, seed: int, steps: int) -> Path:
     assert main(["train", "--task", "kinematic_insertion", "--run-dir", str(run_dir), "--steps",
                  str(steps), "--seed", str(seed), "--eval-every", "0", "--learning-starts", "40",

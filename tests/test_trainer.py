@@ -18,6 +18,7 @@ import pytest
 import torch
 
 from autoserl.checkpoint import load_checkpoint
+from autoserl.evaluation import EPISODE_COLUMNS, episode_seed
 from autoserl.intervention import InterventionConfig
 from autoserl.learner import SACConfig
 from autoserl.trainer import TrainConfig, Trainer
@@ -126,6 +127,15 @@ def test_curve_points_are_screened_and_the_last_evaluation_plays_every_episode(t
     assert all(int(e["episodes"]) == 1 for e in evaluations[:-1])
     # ... and the run's final evaluation is the full protocol
     assert int(evaluations[-1]["episodes"]) == 3 and int(evaluations[-1]["successes"]) == 0
+    # every episode played is a row of eval_episodes.csv, under its evaluation's step and index
+    episodes = read_csv(tmp_path / "eval_episodes.csv")
+    assert [(int(r["step"]), int(r["evaluation"]), int(r["episode"])) for r in episodes] == [
+        (300, 0, 0), (600, 1, 0), (700, 2, 0), (700, 2, 1), (700, 2, 2)]
+    assert [int(r["success"]) for r in episodes] == [0] * 5
+    assert [int(r["length"]) for r in episodes] == [300] * 5  # each jams to the time limit
+    # the same resets every time: the seeds are the evaluation's, not the run's position
+    assert [int(r["seed"]) for r in episodes[2:]] == [
+        episode_seed(trainer.evaluation_seed(2), ep) for ep in range(3)]
 
 
 def _train_cmd(run_dir, *extra):
@@ -342,6 +352,10 @@ def test_an_evaluation_cut_by_a_signal_is_played_when_the_run_resumes(tmp_path):
     steps = [row["step"] for row in resumed.evaluations]
     assert steps[0] == cut_at and len(steps) == len(set(steps))
     assert [int(r["step"]) for r in read_csv(tmp_path / "evaluations.csv")] == steps
+    # the cut evaluation wrote no episode rows: each evaluation's two episodes appear once
+    rows = [(int(r["step"]), int(r["evaluation"]), int(r["episode"]))
+            for r in read_csv(tmp_path / "eval_episodes.csv")]
+    assert rows == [(step, i, ep) for i, step in enumerate(steps) for ep in range(2)]
 
 
 def test_a_signal_during_a_checkpoint_write_takes_effect_once_it_is_written(tmp_path,
@@ -411,8 +425,19 @@ def test_autoserl_eval_replays_an_evaluation_with_either_policy(tmp_path, capsys
     evaluations = read_csv(run / "evaluations.csv")
     assert len(evaluations) == 2  # at the episode end past step 200, and the run's last
     capsys.readouterr()
-    assert main(["eval", str(run), "--episodes", "2", "--index", "0"]) == 0
-    assert "sampled policy): 0/2 successes" in capsys.readouterr().out
+    table = tmp_path / "eval0.csv"
+    assert main(["eval", str(run), "--episodes", "2", "--index", "0",
+                 "--episodes-csv", str(table)]) == 0
+    out = capsys.readouterr().out
+    assert "sampled policy): 0/2 successes" in out
+    replayed = read_csv(table)
+    # the replay played evaluation 0's resets, and names both failures
+    logged = [r for r in read_csv(run / "eval_episodes.csv") if r["evaluation"] == "0"]
+    assert [r["seed"] for r in replayed] == [r["seed"] for r in logged] and len(logged) == 2
+    assert list(replayed[0]) == list(EPISODE_COLUMNS)
+    assert f"failed episodes:\n  episode 0 (reset seed {replayed[0]['seed']}): 300 steps" in out
+    assert f"  episode 1 (reset seed {replayed[1]['seed']}): 300 steps" in out
+    assert f"2 episodes written to {table}" in out
     assert main(["eval", str(run), "--episodes", "1", "--policy", "deterministic"]) == 0
     assert "deterministic policy): 0/1" in capsys.readouterr().out
     assert main(["eval", str(run), "--index", "2"]) == 2

@@ -6,6 +6,7 @@ Examples::
     autoserl train --task plug_insertion --method serl --num-demos 20 --run-dir runs/plug-serl
     autoserl train --run-dir runs/plug --resume                               # continue a run
     autoserl eval runs/plug --episodes 50
+    autoserl eval runs/plug --index 4 --episodes-csv eval4.csv   # replay evaluation 4, per episode
 
 On a lab robot (the config of ``real/configs/``, the demo from ``autoserl record-demo``)::
 
@@ -22,6 +23,8 @@ the robot's code path without hardware. A robot run evaluates only when asked
 from __future__ import annotations
 
 import argparse
+import csv
+import io
 import json
 import logging
 from dataclasses import asdict, fields
@@ -29,8 +32,9 @@ from pathlib import Path
 from typing import Any, Callable
 
 from autoserl import tasks
+from autoserl.atomic import atomic_write_text
 from autoserl.demo import Demonstration
-from autoserl.evaluation import EVAL_POLICIES
+from autoserl.evaluation import EPISODE_COLUMNS, EVAL_POLICIES
 from autoserl.intervention import InterventionConfig
 from autoserl.learner import SACConfig
 from autoserl.learner.spec import WRIST_CAMERAS
@@ -252,7 +256,24 @@ def evaluate_checkpoint(args: argparse.Namespace) -> int:
     result = trainer.run_evaluation(index=args.index)
     print(f"{config['task']} ({config['method']}, step {trainer.step}, "
           f"{trainer.config.eval_policy} policy): {result}")
+    failures = result.describe_failures()
+    if failures:
+        print("failed episodes:")
+        for line in failures:
+            print(f"  {line}")
+    if args.episodes_csv is not None:
+        path = write_episode_rows(args.episodes_csv, result.episode_rows())
+        print(f"{len(result.lengths)} episodes written to {path}")
     return 0
+
+
+def write_episode_rows(path: str | Path, rows: list[dict]) -> Path:
+    """``rows`` (:meth:`~autoserl.evaluation.EvalResult.episode_rows`) as a CSV, atomically."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=EPISODE_COLUMNS)
+    writer.writeheader()
+    writer.writerows(rows)
+    return atomic_write_text(path, buffer.getvalue())
 
 
 def check_critic_command(args: argparse.Namespace) -> int:
@@ -369,6 +390,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--index", type=int, default=None,
                    help="replay the resets of the run's INDEX-th evaluation (0 the first; "
                         "default: fresh ones, those of the evaluation after the last)")
+    e.add_argument("--episodes-csv", metavar="PATH", default=None,
+                   help="also write one row per episode to PATH: reset seed, success, length, "
+                        "final progress and lateral offset, the steps it sat still at the end "
+                        "(stalled_steps), contact force, clutter, box clipping")
     e.set_defaults(func=evaluate_checkpoint)
 
     c = sub.add_parser(
