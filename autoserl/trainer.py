@@ -185,8 +185,9 @@ class CsvLog:
         self._fh.close()
 
 
-def _truncate_csv(path: Path, last_step: int) -> None:
-    """Drop rows logged after the checkpoint a run resumes from (they will be logged again)."""
+def _truncate_csv(path: Path, last_step: int, keep_last_step: bool = True) -> None:
+    """Drop rows logged after the checkpoint a run resumes from (they will be logged again):
+    rows past ``last_step``, and those at it too unless ``keep_last_step``."""
     if not path.is_file():
         return
     with open(path, newline="") as fh:
@@ -194,7 +195,7 @@ def _truncate_csv(path: Path, last_step: int) -> None:
         fieldnames = rows and list(rows[0].keys())
     if not rows:
         return
-    keep = [r for r in rows if int(float(r["step"])) <= last_step]
+    keep = [r for r in rows if int(float(r["step"])) < last_step + keep_last_step]
     tmp = path.with_suffix(".tmp")
     with open(tmp, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=fieldnames)
@@ -334,9 +335,13 @@ class Trainer:
         self._wall_offset = float(state["wall_time"])
         if self.controller is not None:
             self.controller.load_state_dict(state["intervention"])
-        for name in ("episodes.csv", "evaluations.csv", "learner.csv", "interventions.csv",
-                     "eval_episodes.csv"):
+        for name in ("episodes.csv", "learner.csv", "interventions.csv"):
             _truncate_csv(self.run_dir / name, self.step)
+        # an evaluation at the checkpoint's own step may have been played after it was written
+        # (one a signal cut short, replayed on resume): its rows go unless the checkpoint has it
+        for name in ("evaluations.csv", "eval_episodes.csv"):
+            _truncate_csv(self.run_dir / name, self.step,
+                          keep_last_step=self._evaluated_at_this_step())
         return True
 
     # --- the loop ----------------------------------------------------------------------------

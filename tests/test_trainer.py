@@ -335,18 +335,22 @@ def test_a_signal_swallowed_by_a_destructor_still_stops_the_run(tmp_path):
     assert signal.getsignal(signal.SIGTERM) is previous
 
 
-def test_an_evaluation_cut_by_a_signal_is_played_when_the_run_resumes(tmp_path):
-    def make(eval_env):
-        return Trainer(KinematicInsertionEnv(start_offset=JAM), record_demo(), tmp_path,
-                       interventions=AUTOSERL, sac=SACConfig(batch_size=32), eval_env=eval_env,
-                       config=TrainConfig(total_steps=400, eval_every=100, eval_episodes=2,
-                                          progress=False, learning_starts=10_000))
+def _evaluating_trainer(run_dir, eval_env):
+    """400 steps, an evaluation of 2 episodes every 100, no learning: a fast run whose
+    evaluations a signal can cut."""
+    return Trainer(KinematicInsertionEnv(start_offset=JAM), record_demo(), run_dir,
+                   interventions=AUTOSERL, sac=SACConfig(batch_size=32), eval_env=eval_env,
+                   config=TrainConfig(total_steps=400, eval_every=100, eval_episodes=2,
+                                      progress=False, learning_starts=10_000))
 
-    first = make(_SignalAt(KinematicInsertionEnv(), at=5, in_destructor=False))
+
+def test_an_evaluation_cut_by_a_signal_is_played_when_the_run_resumes(tmp_path):
+    first = _evaluating_trainer(tmp_path, _SignalAt(KinematicInsertionEnv(), at=5,
+                                                    in_destructor=False))
     assert first.run().interrupted and first.evaluations == []
     cut_at = first.step  # the episode end past step 100 that started the evaluation
     assert cut_at >= 100 and load_checkpoint(tmp_path)[0]["step"] == cut_at
-    resumed = make(KinematicInsertionEnv())
+    resumed = _evaluating_trainer(tmp_path, KinematicInsertionEnv())
     assert resumed.resume()
     resumed.run()
     steps = [row["step"] for row in resumed.evaluations]
@@ -356,6 +360,30 @@ def test_an_evaluation_cut_by_a_signal_is_played_when_the_run_resumes(tmp_path):
     rows = [(int(r["step"]), int(r["evaluation"]), int(r["episode"]))
             for r in read_csv(tmp_path / "eval_episodes.csv")]
     assert rows == [(step, i, ep) for i, step in enumerate(steps) for ep in range(2)]
+
+
+def test_an_evaluation_played_after_the_checkpoint_at_its_step_is_not_logged_twice(tmp_path):
+    """A run resumed into the evaluation a signal cut short plays it at the checkpoint's own
+    step; killed before its next checkpoint, it leaves that evaluation's rows behind. The next
+    resume plays the evaluation again, and its rows appear once."""
+    first = _evaluating_trainer(tmp_path, _SignalAt(KinematicInsertionEnv(), at=5,
+                                                    in_destructor=False))
+    assert first.run().interrupted
+    cut_at = first.step
+    # what the killed resume left: the replayed evaluation's rows at the checkpoint's step
+    with open(tmp_path / "evaluations.csv", "a", newline="") as fh:
+        fh.write(f"{cut_at},{first.episode},0,2,0.0,300.0,1.0,0,,0.0,0.0\n")
+    with open(tmp_path / "eval_episodes.csv", "a", newline="") as fh:
+        fh.writelines(f"{cut_at},0,{ep},1,0,300,0.0,,,0,,0,0.0,0.0\n" for ep in range(2))
+    resumed = _evaluating_trainer(tmp_path, KinematicInsertionEnv())
+    assert resumed.resume()
+    assert read_csv(tmp_path / "evaluations.csv") == []  # the checkpoint has no evaluation
+    resumed.run()
+    steps = [int(r["step"]) for r in read_csv(tmp_path / "evaluations.csv")]
+    assert steps[0] == cut_at and steps == [row["step"] for row in resumed.evaluations]
+    rows = [(int(r["step"]), int(r["evaluation"]))
+            for r in read_csv(tmp_path / "eval_episodes.csv")]
+    assert rows == [(step, i) for i, step in enumerate(steps) for _ in range(2)]
 
 
 def test_a_signal_during_a_checkpoint_write_takes_effect_once_it_is_written(tmp_path,
