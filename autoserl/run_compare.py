@@ -25,8 +25,9 @@ from autoserl.plots import read_rows, read_run_config
 #: the logs compared, in the order a reader wants the first difference: what happened in the
 #: episodes before what the learner logged
 LOGS = ("episodes.csv", "interventions.csv", "evaluations.csv", "learner.csv")
-#: logs compared when both runs wrote them (runs of older code did not)
-OPTIONAL_LOGS = ("eval_episodes.csv",)
+#: logs compared when both runs wrote them from the same start (runs of older code wrote none,
+#: and one resumed with newer code starts at a later evaluation), with the column that says it
+OPTIONAL_LOGS = {"eval_episodes.csv": "evaluation"}
 TIMING_COLUMNS = frozenset({"wall_time", "env_steps_per_s", "updates_per_s"})
 #: settings that end or show a run without changing its path
 PATH_NEUTRAL_SETTINGS = frozenset({"train.total_steps", "train.progress"})
@@ -147,6 +148,17 @@ def _budget(run_dir: Path, config: dict) -> int:
     return max(int(r["step"]) for log in LOGS for r in read_rows(run_dir / log))
 
 
+def _optional_logs_to_compare(ref_dir: Path, run_dir: Path) -> list[str]:
+    """The :data:`OPTIONAL_LOGS` both runs wrote from the same first row on. Where one started
+    later, the logs compared before it (``evaluations.csv``) say whether the runs agree."""
+    logs = []
+    for log, start in OPTIONAL_LOGS.items():
+        ref_rows, run_rows = read_rows(ref_dir / log), read_rows(run_dir / log)
+        if ref_rows and run_rows and ref_rows[0].get(start) == run_rows[0].get(start):
+            logs.append(log)
+    return logs
+
+
 def compare_runs(reference: str | Path, run: str | Path) -> RunComparison:
     """Compare ``run``'s logs with ``reference``'s row by row, timings left out."""
     ref_dir, run_dir = _run_dir(reference), _run_dir(run)
@@ -166,9 +178,7 @@ def compare_runs(reference: str | Path, run: str | Path) -> RunComparison:
 
     first: Difference | None = None
     agreed: list[int] = []
-    both_wrote = [log for log in OPTIONAL_LOGS
-                  if (ref_dir / log).is_file() and (run_dir / log).is_file()]
-    for log in (*LOGS, *both_wrote):
+    for log in (*LOGS, *_optional_logs_to_compare(ref_dir, run_dir)):
         ref_rows = before_limit(read_rows(ref_dir / log))
         run_rows = before_limit(read_rows(run_dir / log))
         compared = 0

@@ -132,6 +132,11 @@ def test_per_episode_evaluation_logs_are_compared_when_both_runs_wrote_them(tmp_
     c = compare_runs(ref, run)
     assert str(c.difference) == (f"eval_episodes.csv row 3 (step {step}): length 40 in the "
                                  "reference, 300 here")
+    # one run resumed with newer code: its rows start at a later evaluation, not compared
+    (run / "eval_episodes.csv").write_text(
+        header + "".join(f"{step + 1000},2,{ep},{200 + ep},1,40\n" for ep in range(3)))
+    resumed = compare_runs(ref, run)
+    assert resumed.same_path and "eval_episodes.csv" not in resumed.rows
     (ref / "eval_episodes.csv").unlink()  # only one run wrote it: nothing to compare
     assert compare_runs(ref, run).same_path
 
