@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import contextlib
+import csv
 import os
 import tempfile
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO, Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -59,4 +60,15 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     path = Path(path)
     with _replacing(path, "w") as fh:
         fh.write(text)
+    return path
+
+
+def atomic_write_csv(path: str | os.PathLike, fieldnames: Sequence[str],
+                     rows: Iterable[dict]) -> Path:
+    """Write ``rows`` under a ``fieldnames`` header to ``path`` the same way."""
+    path = Path(path)
+    with _replacing(path, "w") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(fieldnames))
+        writer.writeheader()
+        writer.writerows(rows)
     return path

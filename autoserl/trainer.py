@@ -36,6 +36,7 @@ import torch
 
 from autoserl import machine
 from autoserl.actor_learner import Learner, ThreadLearner
+from autoserl.atomic import atomic_write_csv
 from autoserl.checkpoint import find_checkpoint, load_checkpoint, save_checkpoint
 from autoserl.demo import Demonstration
 from autoserl.evaluation import (
@@ -196,12 +197,7 @@ def _truncate_csv(path: Path, last_step: int, keep_last_step: bool = True) -> No
     if not rows:
         return
     keep = [r for r in rows if int(float(r["step"])) < last_step + keep_last_step]
-    tmp = path.with_suffix(".tmp")
-    with open(tmp, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fieldnames)
-        writer.writeheader()
-        writer.writerows(keep)
-    tmp.replace(path)
+    atomic_write_csv(path, fieldnames, keep)
 
 
 def _tensorboard(run_dir: Path):

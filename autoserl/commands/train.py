@@ -23,8 +23,6 @@ the robot's code path without hardware. A robot run evaluates only when asked
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import logging
 from dataclasses import asdict, fields
@@ -32,7 +30,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from autoserl import tasks
-from autoserl.atomic import atomic_write_text
+from autoserl.atomic import atomic_write_csv
 from autoserl.demo import Demonstration
 from autoserl.evaluation import EPISODE_COLUMNS, EVAL_POLICIES
 from autoserl.intervention import InterventionConfig
@@ -262,18 +260,9 @@ def evaluate_checkpoint(args: argparse.Namespace) -> int:
         for line in failures:
             print(f"  {line}")
     if args.episodes_csv is not None:
-        path = write_episode_rows(args.episodes_csv, result.episode_rows())
+        path = atomic_write_csv(args.episodes_csv, EPISODE_COLUMNS, result.episode_rows())
         print(f"{len(result.lengths)} episodes written to {path}")
     return 0
-
-
-def write_episode_rows(path: str | Path, rows: list[dict]) -> Path:
-    """``rows`` (:meth:`~autoserl.evaluation.EvalResult.episode_rows`) as a CSV, atomically."""
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=EPISODE_COLUMNS)
-    writer.writeheader()
-    writer.writerows(rows)
-    return atomic_write_text(path, buffer.getvalue())
 
 
 def check_critic_command(args: argparse.Namespace) -> int:
