@@ -24,10 +24,18 @@ SATURATED = 0.95
 #: "stalled": a jammed insertion sits still at one depth for most of its 300 steps
 STALL_TOLERANCE = 1e-4
 
+#: each per-episode column of :meth:`EvalResult.episode_rows` and the
+#: :class:`EvalResult` list it is read from, by name
+_EPISODE_FIELDS = {
+    "seed": "seeds", "success": "success", "length": "lengths", "return": "returns",
+    "final_progress": "final_progress", "lateral_offset": "lateral_offset",
+    "stalled_steps": "stalled_steps", "contact_force": "contact_force",
+    "clutter_contacts": "clutter_contacts", "box_clipped": "box_clipped",
+    "action_saturation": "action_saturation",
+}
+
 #: the columns of :meth:`EvalResult.episode_rows` (and of ``eval_episodes.csv``)
-EPISODE_COLUMNS = ("episode", "seed", "success", "length", "return", "final_progress",
-                   "lateral_offset", "stalled_steps", "contact_force", "clutter_contacts",
-                   "box_clipped", "action_saturation")
+EPISODE_COLUMNS = ("episode", *_EPISODE_FIELDS)
 
 
 def finite_mean(values: list[float]) -> float:
@@ -105,13 +113,20 @@ class EvalResult:
         return float(np.mean(self.clutter_contacts)) if self.clutter_contacts else 0.0
 
     def episode_rows(self) -> list[dict[str, Any]]:
-        """One row per episode played, with the :data:`EPISODE_COLUMNS` (NaN as ``None``)."""
-        columns = (self.seeds, self.success, self.lengths, self.returns, self.final_progress,
-                   self.lateral_offset, self.stalled_steps, self.contact_force,
-                   self.clutter_contacts, self.box_clipped, self.action_saturation)
+        """One row per episode played, with the :data:`EPISODE_COLUMNS` (NaN as ``None``).
+
+        Raises ``ValueError`` when the per-episode lists differ in length (an episode recorded
+        in some of them only), rather than dropping the episodes that a shorter list lacks."""
+        columns = {column: getattr(self, name) for column, name in _EPISODE_FIELDS.items()}
+        played = {len(values) for values in columns.values()}
+        if len(played) > 1:
+            lengths = ", ".join(f"{_EPISODE_FIELDS[c]} {len(v)}" for c, v in columns.items())
+            raise ValueError(f"EvalResult's per-episode lists differ in length ({lengths}); "
+                             f"every episode must be recorded in each of them")
         rows = []
-        for episode, values in enumerate(zip(*columns)):
-            row = dict(zip(EPISODE_COLUMNS, (episode, *values)))
+        for episode in range(played.pop()):
+            row: dict[str, Any] = {"episode": episode}
+            row.update((column, values[episode]) for column, values in columns.items())
             row["success"] = int(row["success"])
             for key in ("final_progress", "lateral_offset", "contact_force"):
                 row[key] = rounded(row[key], 6)

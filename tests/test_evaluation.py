@@ -6,7 +6,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from autoserl.evaluation import EPISODE_COLUMNS, episode_seed, evaluate, stalled_steps
+from autoserl.evaluation import (
+    EPISODE_COLUMNS,
+    EvalResult,
+    episode_seed,
+    evaluate,
+    stalled_steps,
+)
 from autoserl.trainer import TrainConfig
 
 
@@ -90,6 +96,30 @@ def test_each_episode_is_a_row_named_by_its_reset_seed_and_failures_are_listed()
                      f"on 0 steps, box clipped 0% of steps" for r in failed[:2]] \
         + [f"... and {len(failed) - 2} more"]
     assert evaluate(zero_policy, CoinEnv(p=1.0), episodes=3).describe_failures() == []
+
+
+def test_each_column_of_an_episode_row_reads_its_own_per_episode_list():
+    """Every column holds a value no other column has, so a column read from the wrong list
+    (the lists are paired with the columns by name) shows up as a wrong value."""
+    result = EvalResult(
+        successes=1, episodes=2, seeds=[11, 12], success=[True, False], lengths=[40, 300],
+        returns=[1.0, 0.0], final_progress=[0.0123, -0.0456], lateral_offset=[0.0007, 0.0189],
+        stalled_steps=[3, 250], contact_force=[4.5, 169.25], clutter_contacts=[0, 17],
+        box_clipped=[0.125, 0.875], action_saturation=[0.0625, 0.3125])
+    assert result.episode_rows() == [
+        {"episode": 0, "seed": 11, "success": 1, "length": 40, "return": 1.0,
+         "final_progress": 0.0123, "lateral_offset": 0.0007, "stalled_steps": 3,
+         "contact_force": 4.5, "clutter_contacts": 0, "box_clipped": 0.125,
+         "action_saturation": 0.0625},
+        {"episode": 1, "seed": 12, "success": 0, "length": 300, "return": 0.0,
+         "final_progress": -0.0456, "lateral_offset": 0.0189, "stalled_steps": 250,
+         "contact_force": 169.25, "clutter_contacts": 17, "box_clipped": 0.875,
+         "action_saturation": 0.3125},
+    ]
+    # an episode missing from one list is an error, not a row quietly dropped
+    result.contact_force.pop()
+    with pytest.raises(ValueError, match="per-episode lists differ in length.*contact_force 1"):
+        result.episode_rows()
 
 
 def test_a_policy_pressing_into_the_safety_box_is_seen_as_saturated_and_clipped():
