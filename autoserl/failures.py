@@ -1,0 +1,166 @@
+"""How a run's failed evaluation episodes ended, read from per-episode evaluation rows.
+
+A success rate says how many episodes failed, not how: a policy that has not learned the
+approach ends its failures beside the target (for insertion, off the port's axis, often in the
+clutter), one that has learned it ends them as near misses (on the axis, jammed or sitting on
+the entry face, pressing). The mean final progress cannot tell the two apart, since depth is
+measured along the port's axis wherever the plug is. ``autoserl failures RUN`` tallies, per
+evaluation, the failed episodes of ``eval_episodes.csv`` (or of a replay's
+``autoserl eval --episodes-csv`` table): where they ended, whether they touched the clutter and
+whether they sat still at the end.
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from autoserl.plots import read_rows, read_run_config
+
+#: a failed episode that ended within this lateral offset (m) of the target's axis ended at
+#: the opening (a USB shell's footprint is 12 × 4.5 mm): a near miss, not a search beside it
+NEAR_AXIS = 0.002
+
+#: a failed episode whose last this-many steps kept one progress (``stalled_steps``) sat still:
+#: jammed or pressing on a face, not still searching
+STALLED_STEPS = 50
+
+#: the columns :func:`read_failures` needs in an episode table
+REQUIRED_COLUMNS = ("success", "lateral_offset", "stalled_steps", "contact_force",
+                    "clutter_contacts")
+
+
+@dataclass(frozen=True)
+class FailureTally:
+    """The failed episodes of one evaluation (``step`` ``None`` for a replay table, which
+    holds one evaluation's episodes and no step)."""
+
+    step: int | None
+    episodes: int
+    failed: int
+    #: lateral offsets (m) of the failed episodes at their end, for those that report one
+    lateral_offsets: tuple[float, ...]
+    near_axis: int
+    clutter: int
+    stalled: int
+    #: median contact force (N) at the end of the failed episodes; ``None`` when none reports it
+    median_force: float | None
+
+    @property
+    def median_lateral_offset(self) -> float | None:
+        return statistics.median(self.lateral_offsets) if self.lateral_offsets else None
+
+    def offset_text(self) -> str:
+        """``"median (min–max)"`` in mm, or ``"–"`` with no offsets to show."""
+        if not self.lateral_offsets:
+            return "–"
+        return (f"{self.median_lateral_offset * 1000:.1f} mm "
+                f"({min(self.lateral_offsets) * 1000:.1f}–{max(self.lateral_offsets) * 1000:.1f})")
+
+    def cells(self) -> list[str]:
+        force = "–" if self.median_force is None else f"{self.median_force:.1f} N"
+        step = "replay" if self.step is None else str(self.step)
+        return [step, f"{self.failed} of {self.episodes}", self.offset_text(),
+                str(self.near_axis), str(self.clutter), str(self.stalled), force]
+
+
+def header(near_axis: float = NEAR_AXIS, stalled_steps: int = STALLED_STEPS) -> list[str]:
+    return ["step", "failed", "lateral offset at the end, median (range)",
+            f"near the axis (< {near_axis * 1000:g} mm)", "touched the clutter",
+            f"sat still (≥ {stalled_steps} steps)", "contact force, median"]
+
+
+def _number(row: dict[str, str], key: str) -> float | None:
+    cell = row[key]
+    return float(cell) if cell not in ("", "None", "nan") else None
+
+
+def tally(rows: Sequence[dict[str, str]], step: int | None = None,
+          near_axis: float = NEAR_AXIS, stalled_steps: int = STALLED_STEPS) -> FailureTally:
+    """The :class:`FailureTally` of one evaluation's episode rows."""
+    failed = [r for r in rows if not int(r["success"])]
+    offsets = [v for v in (_number(r, "lateral_offset") for r in failed) if v is not None]
+    forces = [v for v in (_number(r, "contact_force") for r in failed) if v is not None]
+    return FailureTally(
+        step=step, episodes=len(rows), failed=len(failed), lateral_offsets=tuple(offsets),
+        near_axis=sum(v < near_axis for v in offsets),
+        clutter=sum(int(r["clutter_contacts"]) > 0 for r in failed),
+        stalled=sum(int(r["stalled_steps"]) >= stalled_steps for r in failed),
+        median_force=statistics.median(forces) if forces else None)
+
+
+def read_failures(path: str | Path, near_axis: float = NEAR_AXIS,
+                  stalled_steps: int = STALLED_STEPS) -> list[FailureTally]:
+    """One :class:`FailureTally` per evaluation of a run directory's ``eval_episodes.csv``, or
+    of an episode table file (a replay's, which gives one tally with ``step`` ``None``)."""
+    path = Path(path)
+    table = path / "eval_episodes.csv" if path.is_dir() else path
+    if not table.is_file():
+        if path.is_dir():
+            raise ValueError(
+                f"{path} has no eval_episodes.csv: runs trained before per-episode evaluation "
+                f"rows were logged have none. Replay one of its evaluations with `autoserl eval "
+                f"{path} --index K --episodes-csv TABLE.csv` and pass TABLE.csv instead")
+        raise ValueError(f"{path}: no such run directory or episode table")
+    rows = read_rows(table)
+    missing = [c for c in REQUIRED_COLUMNS if rows and c not in rows[0]]
+    if missing:
+        raise ValueError(f"{table} lacks the column(s) {', '.join(missing)}: pass an "
+                         f"eval_episodes.csv or a table written by `autoserl eval "
+                         f"--episodes-csv`")
+    if not rows:
+        return []
+    if "step" not in rows[0]:
+        return [tally(rows, None, near_axis, stalled_steps)]
+    steps: dict[int, list[dict[str, str]]] = {}
+    for row in rows:
+        steps.setdefault(int(row["step"]), []).append(row)
+    return [tally(group, step, near_axis, stalled_steps) for step, group in steps.items()]
+
+
+@dataclass
+class RunFailures:
+    """The failure tallies of one run directory or episode table."""
+
+    source: str
+    task: str | None
+    seed: int | None
+    tallies: list[FailureTally]
+    near_axis: float = NEAR_AXIS
+    stalled_steps: int = STALLED_STEPS
+
+    def title(self) -> str:
+        what = ", ".join(x for x in (self.task, None if self.seed is None else
+                                     f"seed {self.seed}") if x)
+        return f"{self.source}{f' ({what})' if what else ''}: failed evaluation episodes"
+
+    def lines(self, markdown: bool = False) -> list[str]:
+        head = header(self.near_axis, self.stalled_steps)
+        body = [t.cells() for t in self.tallies]
+        if markdown:
+            rows = [head, ["---"] * len(head), *body]
+            return [self.title(), "", *("| " + " | ".join(r) + " |" for r in rows)]
+        widths = [max(len(r[i]) for r in (head, *body)) for i in range(len(head))]
+        return [self.title(),
+                *("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
+                  for r in (head, *body))]
+
+    def to_dict(self) -> dict:
+        return {"source": self.source, "task": self.task, "seed": self.seed,
+                "near_axis": self.near_axis, "stalled_steps": self.stalled_steps,
+                "evaluations": [{**asdict(t), "median_lateral_offset": t.median_lateral_offset}
+                                for t in self.tallies]}
+
+
+def run_failures(path: str | Path, near_axis: float = NEAR_AXIS,
+                 stalled_steps: int = STALLED_STEPS) -> RunFailures:
+    """:func:`read_failures` with the run's task and seed (from the run directory the table is
+    in, where it has a ``run_config.json``)."""
+    path = Path(path)
+    config = read_run_config(path if path.is_dir() else path.parent)
+    return RunFailures(source=path.name, task=config.get("task"),
+                       seed=config.get("train", {}).get("seed"),
+                       tallies=read_failures(path, near_axis, stalled_steps),
+                       near_axis=near_axis, stalled_steps=stalled_steps)

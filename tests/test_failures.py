@@ -1,0 +1,95 @@
+"""``autoserl failures``: how failed evaluation episodes ended, from per-episode rows."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from test_evaluation import CoinEnv  # tests/ is on sys.path (pytest prepend import mode)
+
+from autoserl.atomic import atomic_write_csv
+from autoserl.cli import main
+from autoserl.evaluation import EPISODE_COLUMNS, EvalResult, evaluate
+from autoserl.failures import read_failures, run_failures
+from autoserl.plots import read_rows
+from autoserl.trainer import EVAL_EPISODE_FIELDS
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "critics10_updates8"
+
+
+def _result(offsets, success, stalled, clutter, forces) -> EvalResult:
+    n = len(success)
+    return EvalResult(
+        successes=sum(success), episodes=n, seeds=list(range(n)), success=success,
+        lengths=[40 if s else 300 for s in success], returns=[float(s) for s in success],
+        final_progress=[0.01] * n, lateral_offset=offsets, stalled_steps=stalled,
+        contact_force=forces, clutter_contacts=clutter, box_clipped=[0.0] * n,
+        action_saturation=[0.0] * n)
+
+
+def test_a_replay_table_is_tallied_over_its_failed_episodes_only(tmp_path):
+    # the success ends 30 mm off the axis, in the clutter, still: none of it may be counted
+    result = _result(offsets=[0.0300, 0.0005, 0.0015, 0.0120, 0.0250],
+                     success=[True, False, False, False, False],
+                     stalled=[300, 280, 40, 50, 1], clutter=[9, 0, 0, 3, 12],
+                     forces=[500.0, 43.0, 19.0, 0.0, 7.0])
+    table = atomic_write_csv(tmp_path / "replay.csv", EPISODE_COLUMNS, result.episode_rows())
+    (tally,) = read_failures(table)
+    assert tally.step is None and tally.episodes == 5 and tally.failed == 4
+    assert tally.near_axis == 2          # 0.5 and 1.5 mm, not 12 or 25
+    assert tally.clutter == 2 and tally.stalled == 2   # stalled: 280 and exactly 50 steps
+    assert tally.median_lateral_offset == pytest.approx(0.00675)
+    assert tally.median_force == pytest.approx(13.0)
+    assert tally.offset_text() == "6.8 mm (0.5–25.0)"
+    # the thresholds are the caller's: at 1 mm only the 0.5 mm miss is near the axis
+    (strict,) = read_failures(table, near_axis=0.001, stalled_steps=281)
+    assert strict.near_axis == 1 and strict.stalled == 0
+
+
+def test_an_env_without_offsets_or_forces_shows_a_dash_not_a_number(tmp_path):
+    result = evaluate(lambda obs: obs * 0, CoinEnv(p=0.3), episodes=20, seed=5)
+    table = atomic_write_csv(tmp_path / "coin.csv", EPISODE_COLUMNS, result.episode_rows())
+    (tally,) = read_failures(table)
+    assert tally.failed == 20 - result.successes > 0
+    assert tally.cells() == ["replay", f"{tally.failed} of 20", "–", "0", "0", "0", "–"]
+
+
+def test_a_run_is_tallied_per_evaluation_and_agrees_with_its_evaluations_log():
+    run = RESULTS / "usb_seed46_avx2_10000"
+    report = run_failures(run)
+    assert (report.task, report.seed) == ("usb_insertion", 46)
+    evaluations = {int(r["step"]): int(r["successes"]) for r in read_rows(run / "evaluations.csv")}
+    assert [t.step for t in report.tallies] == [6018, 7004, 8012, 9000, 10000]
+    for t in report.tallies:
+        assert (t.episodes, t.failed) == (50, 50 - evaluations[t.step])
+    # the trainer's own columns lead every row of the table read
+    assert list(read_rows(run / "eval_episodes.csv")[0]) == EVAL_EPISODE_FIELDS
+
+
+def test_the_results_page_quotes_the_tables_the_command_prints():
+    page = (RESULTS / "README.md").read_text()
+    for source in ("usb_seed46_avx2_10000", "usb_seed47_avx2_10000"):
+        table = "\n".join(run_failures(RESULTS / source).lines(markdown=True)[2:])
+        assert table in page, source
+
+
+def test_bad_input_names_the_problem_and_the_fix(tmp_path, capsys):
+    old_run = RESULTS / "usb_seed40_10000"   # trained before per-episode rows were logged
+    with pytest.raises(ValueError, match="no eval_episodes.csv.*--episodes-csv"):
+        read_failures(old_run)
+    with pytest.raises(ValueError, match="lacks the column"):
+        read_failures(old_run / "evaluations.csv")
+    with pytest.raises(ValueError, match="no such run directory or episode table"):
+        read_failures(tmp_path / "missing.csv")
+    assert main(["failures", str(tmp_path / "missing.csv")]) == 2
+    assert "no such run directory" in capsys.readouterr().err
+    assert main(["failures", "--near-axis-mm", "0", str(old_run)]) == 2
+    assert "--near-axis-mm must be positive" in capsys.readouterr().err
+
+
+def test_the_command_prints_one_table_per_source(capsys):
+    assert main(["failures", "--markdown", str(RESULTS / "usb_seed47_avx2_10000")]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "usb_seed47_avx2_10000 (usb_insertion, seed 47): failed evaluation episodes"
+    assert out[4].startswith("| 6197 | 30 of 50 | 12.5 mm (2.3–29.2) | 0 | 27 | 0 |")
+    assert out[-1].startswith("| 10000 | 3 of 50 | 5.7 mm (3.5–11.2) | 0 | 2 | 1 |")
