@@ -166,8 +166,8 @@ def test_totals_name_a_run_that_fell_and_one_that_cannot_tell(fallen_run):
 def test_the_results_page_quotes_the_totals_its_runs_give():
     # the "At a glance" block of docs/results/critics10_updates8 is this output, not a hand count
     page = (RESULTS / "README.md").read_text()
-    listed = page.split("`autoserl summary` over these seventeen run directories (`")[1]
+    listed = page.split("`autoserl summary` over these nineteen run directories (`")[1]
     runs = listed.split(" --budget 5000`")[0].split()
-    assert len(runs) == 17
+    assert len(runs) == 19
     block = "\n".join(totals_lines([summarize_run(RESULTS / r, budget=5000) for r in runs]))
     assert f"```\n{block}\n```" in page
