@@ -177,19 +177,14 @@ def socket_shape(p: SocketParams) -> Shape:
     xs = (-p.plug.prong_spacing / 2, p.plug.prong_spacing / 2)
     cuts = [_box((sx, sy, pz + 2 * _CUT_MARGIN), (x, 0.0, -pz / 2)) for x in xs]
     mesh = _difference(plate, cuts)
-    geometry = {
-        "role": "fixture",
-        "mate": "plug",
-        "insert_axis": [0.0, 0.0, -1.0],
-        "entry_point": [0.0, 0.0, 0.0],
-        "inserted_pose": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
-        "full_depth": p.plug.prong_size[2],
-        "clearance": p.clearance,
-        "outer_size": list(p.plate_size),
-        "holes": [
-            {"center": [x, 0.0, 0.0], "size": [sx, sy], "depth": pz, "through": True} for x in xs
-        ],
-    }
+    holes = [{"center": [x, 0.0, 0.0], "size": [sx, sy], "depth": pz, "through": True} for x in xs]
+    geometry = _fixture_geometry(
+        mate="plug",
+        full_depth=p.plug.prong_size[2],
+        clearance=p.clearance,
+        outer_size=p.plate_size,
+        holes=holes,
+    )
     return Shape(mesh, None, geometry)
 
 
@@ -219,28 +214,41 @@ def usb_port_shape(p: UsbPortParams) -> Shape:
     cut_height = p.opening_depth + _CUT_MARGIN
     cut = _box((ox, oy, cut_height), (0.0, 0.0, _CUT_MARGIN - cut_height / 2))
     mesh = _difference(block, [cut])
-    geometry = {
-        "role": "fixture",
-        "mate": "usb_plug",
-        "insert_axis": [0.0, 0.0, -1.0],
-        "entry_point": [0.0, 0.0, 0.0],
-        "inserted_pose": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
-        "full_depth": p.plug.shell_size[2],
-        "clearance": p.clearance,
-        "outer_size": list(p.block_size),
-        "holes": [
-            {
-                "center": [0.0, 0.0, 0.0],
-                "size": [ox, oy],
-                "depth": p.opening_depth,
-                "through": False,
-            }
-        ],
-    }
+    hole = {"center": [0.0, 0.0, 0.0], "size": [ox, oy], "depth": p.opening_depth, "through": False}
+    geometry = _fixture_geometry(
+        mate="usb_plug",
+        full_depth=p.plug.shell_size[2],
+        clearance=p.clearance,
+        outer_size=p.block_size,
+        holes=[hole],
+    )
     return Shape(mesh, None, geometry)
 
 
 # --- helpers -------------------------------------------------------------------------------------
+
+
+def _fixture_geometry(
+    *,
+    mate: str,
+    full_depth: float,
+    clearance: float,
+    outer_size: tuple[float, float, float],
+    holes: list[dict[str, Any]],
+) -> dict[str, Any]:
+    """The geometry record of a fixture in the frame of the module docstring: the held object
+    goes in along ``-z`` through the entry face at the origin and is home at the identity pose."""
+    return {
+        "role": "fixture",
+        "mate": mate,
+        "insert_axis": [0.0, 0.0, -1.0],
+        "entry_point": [0.0, 0.0, 0.0],
+        "inserted_pose": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+        "full_depth": full_depth,
+        "clearance": clearance,
+        "outer_size": list(outer_size),
+        "holes": holes,
+    }
 
 
 def _positive(name: str, values: tuple[float, ...]) -> None:
