@@ -66,11 +66,22 @@ def test_a_run_is_tallied_per_evaluation_and_agrees_with_its_evaluations_log():
     assert list(read_rows(run / "eval_episodes.csv")[0]) == EVAL_EPISODE_FIELDS
 
 
-def test_the_results_page_quotes_the_tables_the_command_prints():
+@pytest.mark.parametrize("source, first, last", [
+    ("usb_seed46_avx2_10000", 0, None),
+    ("usb_seed47_avx2_10000", 0, None),
+    ("usb_seed48_avx2_12000", 0, 6000),     # the page's section on the first 6,000 steps
+    ("usb_seed48_avx2_12000", 6001, None),  # and the one that follows the run to 12,000
+    ("usb_seed49_avx2_12000", 0, 6000),
+    ("usb_seed49_avx2_12000", 6001, None),
+])
+def test_the_results_page_quotes_the_tables_the_command_prints(source, first, last):
     page = (RESULTS / "README.md").read_text()
-    for source in ("usb_seed46_avx2_10000", "usb_seed47_avx2_10000"):
-        table = "\n".join(run_failures(RESULTS / source).lines(markdown=True)[2:])
-        assert table in page, source
+    header, *rows = run_failures(RESULTS / source).lines(markdown=True)[2:]
+    separator, *rows = rows
+    steps = [int(row.split("|")[1]) for row in rows]
+    shown = [row for row, step in zip(rows, steps) if first <= step <= (last or step)]
+    assert len(shown) >= 5  # each table on the page spans at least five evaluations
+    assert "\n".join([header, separator, *shown]) in page
 
 
 def test_bad_input_names_the_problem_and_the_fix(tmp_path, capsys):
