@@ -12,7 +12,9 @@ Checkpoints (policy, optimizers, buffers, intervention state including terminati
 random generators) are written every ``checkpoint_every`` steps at the next episode end, at the end
 of the run, on Ctrl-C and after any fault (once the robot has been stopped); :meth:`Trainer.resume`
 continues with the same step count, buffers and intervention state. Each episode resets with a
-seed derived from ``(seed, episode)``.
+seed derived from ``(seed, episode)``. A checkpoint written inside an episode (the end of the
+run, Ctrl-C) keeps that episode's transitions, but the env cannot be restored mid-episode: the
+resumed run starts that episode again from its reset seed, and it is never logged as ended.
 
 The learner runs inline (the default, reproducible), in a background thread
 (``async_learner``), or in another process on Ray (``ray_address``; :mod:`autoserl.distributed`).

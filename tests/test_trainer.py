@@ -197,6 +197,51 @@ def test_sigkill_then_resume_continues_exactly(tmp_path):
     assert starts[1]["torch"] == torch.__version__ and starts[1]["cpu"]
 
 
+class _ResetSeeds(gym.Wrapper):
+    """Records the seed of every reset."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.seeds: list[int | None] = []
+
+    def reset(self, *, seed=None, options=None):
+        self.seeds.append(seed)
+        return self.env.reset(seed=seed, options=options)
+
+
+def test_a_run_extended_past_its_steps_drops_only_the_episode_its_stop_cut(tmp_path):
+    """``--steps N`` stops at step N, inside an episode; ``--resume --steps M`` cannot restore the
+    env mid-episode, so it starts that episode again from its own reset seed. The cut episode's
+    transitions stay in the buffers and nothing else is lost or repeated."""
+    def trainer(steps):
+        env = _ResetSeeds(KinematicInsertionEnv(start_offset=JAM))
+        cfg = TrainConfig(total_steps=steps, eval_every=0, progress=False, learning_starts=50)
+        return env, Trainer(env, record_demo(), tmp_path, interventions=AUTOSERL,
+                            sac=SACConfig(batch_size=32), config=cfg)
+
+    env, first = trainer(500)
+    first.run()
+    before = read_csv(tmp_path / "episodes.csv")
+    ended = int(before[-1]["step"])
+    assert ended < 500, "the stop must fall inside an episode for this test"
+    cut = first.episode  # the index of the episode the stop cut
+    assert env.seeds[-1] == episode_seed(first.config.seed, cut)
+
+    env, second = trainer(700)
+    assert second.resume() and second.step == 500 and second.episode == cut
+    assert second.controller.training.episodes == cut  # the cut one never ended
+    _, _, replay = load_checkpoint(tmp_path)
+    assert replay.size == 500  # with the cut episode's 500 - ended transitions
+    second.run()
+    assert env.seeds[0] == episode_seed(second.config.seed, cut)  # that episode again
+    after = read_csv(tmp_path / "episodes.csv")
+    assert after[:len(before)] == before
+    first_new = after[len(before)]
+    assert int(first_new["episode"]) == cut + 1
+    assert int(first_new["step"]) - int(first_new["length"]) == 500
+    assert second.replay_buffer.size == second.step == 700
+
+
 def test_sigterm_stops_and_checkpoints(tmp_path):
     run_dir = tmp_path / "run"
     cmd = _train_cmd(run_dir)
