@@ -7,7 +7,7 @@ the entry face, pressing). The mean final progress cannot tell the two apart, si
 measured along the port's axis wherever the plug is. ``autoserl failures RUN`` tallies, per
 evaluation, the failed episodes of ``eval_episodes.csv`` (or of a replay's
 ``autoserl eval --episodes-csv`` table): where they ended, whether they touched the clutter and
-whether they sat still at the end.
+whether they went into the opening and whether they sat still at the end.
 """
 
 from __future__ import annotations
@@ -27,9 +27,15 @@ NEAR_AXIS = 0.002
 #: jammed or pressing on a face, not still searching
 STALLED_STEPS = 50
 
+#: a failed episode near the axis whose final insertion progress (depth along the target's
+#: axis, m) is at least this went into the opening: jammed or short of full depth, not sitting
+#: on the entry face. (Off the axis the depth says nothing: beside a port it is the plug's
+#: height below the entry face's plane.)
+WENT_IN = 0.001
+
 #: the columns :func:`read_failures` needs in an episode table
-REQUIRED_COLUMNS = ("success", "lateral_offset", "stalled_steps", "contact_force",
-                    "clutter_contacts")
+REQUIRED_COLUMNS = ("success", "final_progress", "lateral_offset", "stalled_steps",
+                    "contact_force", "clutter_contacts")
 
 
 @dataclass(frozen=True)
@@ -43,6 +49,8 @@ class FailureTally:
     #: lateral offsets (m) of the failed episodes at their end, for those that report one
     lateral_offsets: tuple[float, ...]
     near_axis: int
+    #: of the ``near_axis`` ones, those that ended at least ``went_in`` deep
+    went_in: int
     clutter: int
     stalled: int
     #: median contact force (N) at the end of the failed episodes; ``None`` when none reports it
@@ -63,13 +71,17 @@ class FailureTally:
         force = "–" if self.median_force is None else f"{self.median_force:.1f} N"
         step = "replay" if self.step is None else str(self.step)
         return [step, f"{self.failed} of {self.episodes}", self.offset_text(),
-                str(self.near_axis), str(self.clutter), str(self.stalled), force]
+                str(self.near_axis), str(self.went_in), str(self.clutter), str(self.stalled),
+                force]
 
 
-def header(near_axis: float = NEAR_AXIS, stalled_steps: int = STALLED_STEPS) -> list[str]:
+def header(near_axis: float = NEAR_AXIS, stalled_steps: int = STALLED_STEPS,
+           went_in: float = WENT_IN) -> list[str]:
     return ["step", "failed", "lateral offset at the end, median (range)",
-            f"near the axis (< {near_axis * 1000:g} mm)", "touched the clutter",
-            f"sat still (≥ {stalled_steps} steps)", "contact force, median"]
+            f"near the axis (< {near_axis * 1000:g} mm)",
+            f"of them gone in (≥ {went_in * 1000:g} mm)",
+            "touched the clutter", f"sat still (≥ {stalled_steps} steps)",
+            "contact force, median"]
 
 
 def _number(row: dict[str, str], key: str) -> float | None:
@@ -78,21 +90,27 @@ def _number(row: dict[str, str], key: str) -> float | None:
 
 
 def tally(rows: Sequence[dict[str, str]], step: int | None = None,
-          near_axis: float = NEAR_AXIS, stalled_steps: int = STALLED_STEPS) -> FailureTally:
+          near_axis: float = NEAR_AXIS, stalled_steps: int = STALLED_STEPS,
+          went_in: float = WENT_IN) -> FailureTally:
     """The :class:`FailureTally` of one evaluation's episode rows."""
     failed = [r for r in rows if not int(r["success"])]
     offsets = [v for v in (_number(r, "lateral_offset") for r in failed) if v is not None]
+    near = [r for r in failed
+            if (offset := _number(r, "lateral_offset")) is not None and offset < near_axis]
+    depths = [v for v in (_number(r, "final_progress") for r in near) if v is not None]
     forces = [v for v in (_number(r, "contact_force") for r in failed) if v is not None]
     return FailureTally(
         step=step, episodes=len(rows), failed=len(failed), lateral_offsets=tuple(offsets),
-        near_axis=sum(v < near_axis for v in offsets),
+        near_axis=len(near),
+        went_in=sum(v >= went_in for v in depths),
         clutter=sum(int(r["clutter_contacts"]) > 0 for r in failed),
         stalled=sum(int(r["stalled_steps"]) >= stalled_steps for r in failed),
         median_force=statistics.median(forces) if forces else None)
 
 
 def read_failures(path: str | Path, near_axis: float = NEAR_AXIS,
-                  stalled_steps: int = STALLED_STEPS) -> list[FailureTally]:
+                  stalled_steps: int = STALLED_STEPS,
+                  went_in: float = WENT_IN) -> list[FailureTally]:
     """One :class:`FailureTally` per evaluation of a run directory's ``eval_episodes.csv``, or
     of an episode table file (a replay's, which gives one tally with ``step`` ``None``)."""
     path = Path(path)
@@ -113,11 +131,12 @@ def read_failures(path: str | Path, near_axis: float = NEAR_AXIS,
     if not rows:
         return []
     if "step" not in rows[0]:
-        return [tally(rows, None, near_axis, stalled_steps)]
+        return [tally(rows, None, near_axis, stalled_steps, went_in)]
     steps: dict[int, list[dict[str, str]]] = {}
     for row in rows:
         steps.setdefault(int(row["step"]), []).append(row)
-    return [tally(group, step, near_axis, stalled_steps) for step, group in steps.items()]
+    return [tally(group, step, near_axis, stalled_steps, went_in)
+            for step, group in steps.items()]
 
 
 @dataclass
@@ -130,6 +149,7 @@ class RunFailures:
     tallies: list[FailureTally]
     near_axis: float = NEAR_AXIS
     stalled_steps: int = STALLED_STEPS
+    went_in: float = WENT_IN
 
     def title(self) -> str:
         what = ", ".join(x for x in (self.task, None if self.seed is None else
@@ -137,7 +157,7 @@ class RunFailures:
         return f"{self.source}{f' ({what})' if what else ''}: failed evaluation episodes"
 
     def lines(self, markdown: bool = False) -> list[str]:
-        head = header(self.near_axis, self.stalled_steps)
+        head = header(self.near_axis, self.stalled_steps, self.went_in)
         body = [t.cells() for t in self.tallies]
         if markdown:
             rows = [head, ["---"] * len(head), *body]
@@ -150,17 +170,18 @@ class RunFailures:
     def to_dict(self) -> dict:
         return {"source": self.source, "task": self.task, "seed": self.seed,
                 "near_axis": self.near_axis, "stalled_steps": self.stalled_steps,
+                "went_in": self.went_in,
                 "evaluations": [{**asdict(t), "median_lateral_offset": t.median_lateral_offset}
                                 for t in self.tallies]}
 
 
 def run_failures(path: str | Path, near_axis: float = NEAR_AXIS,
-                 stalled_steps: int = STALLED_STEPS) -> RunFailures:
+                 stalled_steps: int = STALLED_STEPS, went_in: float = WENT_IN) -> RunFailures:
     """:func:`read_failures` with the run's task and seed (from the run directory the table is
     in, where it has a ``run_config.json``)."""
     path = Path(path)
     config = read_run_config(path if path.is_dir() else path.parent)
     return RunFailures(source=path.name, task=config.get("task"),
                        seed=config.get("train", {}).get("seed"),
-                       tallies=read_failures(path, near_axis, stalled_steps),
-                       near_axis=near_axis, stalled_steps=stalled_steps)
+                       tallies=read_failures(path, near_axis, stalled_steps, went_in),
+                       near_axis=near_axis, stalled_steps=stalled_steps, went_in=went_in)

@@ -17,12 +17,12 @@ from autoserl.trainer import EVAL_EPISODE_FIELDS
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "critics10_updates8"
 
 
-def _result(offsets, success, stalled, clutter, forces) -> EvalResult:
+def _result(offsets, success, stalled, clutter, forces, progress=None) -> EvalResult:
     n = len(success)
     return EvalResult(
         successes=sum(success), episodes=n, seeds=list(range(n)), success=success,
         lengths=[40 if s else 300 for s in success], returns=[float(s) for s in success],
-        final_progress=[0.01] * n, lateral_offset=offsets, stalled_steps=stalled,
+        final_progress=progress or [0.0] * n, lateral_offset=offsets, stalled_steps=stalled,
         contact_force=forces, clutter_contacts=clutter, box_clipped=[0.0] * n,
         action_saturation=[0.0] * n)
 
@@ -32,18 +32,22 @@ def test_a_replay_table_is_tallied_over_its_failed_episodes_only(tmp_path):
     result = _result(offsets=[0.0300, 0.0005, 0.0015, 0.0120, 0.0250],
                      success=[True, False, False, False, False],
                      stalled=[300, 280, 40, 50, 1], clutter=[9, 0, 0, 3, 12],
-                     forces=[500.0, 43.0, 19.0, 0.0, 7.0])
+                     forces=[500.0, 43.0, 19.0, 0.0, 7.0],
+                     progress=[0.012, 0.0072, 0.001, 0.0050, -0.0001])
     table = atomic_write_csv(tmp_path / "replay.csv", EPISODE_COLUMNS, result.episode_rows())
     (tally,) = read_failures(table)
     assert tally.step is None and tally.episodes == 5 and tally.failed == 4
     assert tally.near_axis == 2          # 0.5 and 1.5 mm, not 12 or 25
+    # gone in: the two near misses 7.2 and exactly 1 mm deep, not the one 5 mm below the
+    # entry face's plane 12 mm beside the axis (beside the port), nor the success
+    assert tally.went_in == 2
     assert tally.clutter == 2 and tally.stalled == 2   # stalled: 280 and exactly 50 steps
     assert tally.median_lateral_offset == pytest.approx(0.00675)
     assert tally.median_force == pytest.approx(13.0)
     assert tally.offset_text() == "6.8 mm (0.5–25.0)"
     # the thresholds are the caller's: at 1 mm only the 0.5 mm miss is near the axis
-    (strict,) = read_failures(table, near_axis=0.001, stalled_steps=281)
-    assert strict.near_axis == 1 and strict.stalled == 0
+    (strict,) = read_failures(table, near_axis=0.001, stalled_steps=281, went_in=0.005)
+    assert strict.near_axis == 1 and strict.stalled == 0 and strict.went_in == 1
 
 
 def test_an_env_without_offsets_or_forces_shows_a_dash_not_a_number(tmp_path):
@@ -51,7 +55,7 @@ def test_an_env_without_offsets_or_forces_shows_a_dash_not_a_number(tmp_path):
     table = atomic_write_csv(tmp_path / "coin.csv", EPISODE_COLUMNS, result.episode_rows())
     (tally,) = read_failures(table)
     assert tally.failed == 20 - result.successes > 0
-    assert tally.cells() == ["replay", f"{tally.failed} of 20", "–", "0", "0", "0", "–"]
+    assert tally.cells() == ["replay", f"{tally.failed} of 20", "–", "0", "0", "0", "0", "–"]
 
 
 def test_a_run_is_tallied_per_evaluation_and_agrees_with_its_evaluations_log():
@@ -96,11 +100,14 @@ def test_bad_input_names_the_problem_and_the_fix(tmp_path, capsys):
     assert "no such run directory" in capsys.readouterr().err
     assert main(["failures", "--near-axis-mm", "0", str(old_run)]) == 2
     assert "--near-axis-mm must be positive" in capsys.readouterr().err
+    assert main(["failures", "--went-in-mm", "-1", str(old_run)]) == 2
+    assert "--went-in-mm must be positive" in capsys.readouterr().err
 
 
 def test_the_command_prints_one_table_per_source(capsys):
     assert main(["failures", "--markdown", str(RESULTS / "usb_seed47_avx2_10000")]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0] == "usb_seed47_avx2_10000 (usb_insertion, seed 47): failed evaluation episodes"
-    assert out[4].startswith("| 6197 | 30 of 50 | 12.5 mm (2.3–29.2) | 0 | 27 | 0 |")
-    assert out[-1].startswith("| 10000 | 3 of 50 | 5.7 mm (3.5–11.2) | 0 | 2 | 1 |")
+    assert out[4].startswith("| 6197 | 30 of 50 | 12.5 mm (2.3–29.2) | 0 | 0 | 27 | 0 |")
+    assert out[-2].startswith("| 9110 | 10 of 50 | 5.2 mm (0.6–18.1) | 3 | 1 | 6 | 3 |")
+    assert out[-1].startswith("| 10000 | 3 of 50 | 5.7 mm (3.5–11.2) | 0 | 0 | 2 | 1 |")

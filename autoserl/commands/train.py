@@ -33,7 +33,7 @@ from autoserl import tasks
 from autoserl.atomic import atomic_write_csv
 from autoserl.demo import Demonstration
 from autoserl.evaluation import EPISODE_COLUMNS, EVAL_POLICIES
-from autoserl.failures import NEAR_AXIS, STALLED_STEPS
+from autoserl.failures import NEAR_AXIS, STALLED_STEPS, WENT_IN
 from autoserl.intervention import InterventionConfig
 from autoserl.learner import SACConfig
 from autoserl.learner.spec import WRIST_CAMERAS
@@ -335,8 +335,11 @@ def failures_command(args: argparse.Namespace) -> int:
         raise ValueError(f"--near-axis-mm must be positive, got {args.near_axis_mm}")
     if args.stalled_steps < 1:
         raise ValueError(f"--stalled-steps must be at least 1, got {args.stalled_steps}")
+    if args.went_in_mm <= 0:
+        raise ValueError(f"--went-in-mm must be positive, got {args.went_in_mm}")
     reports = [run_failures(source, near_axis=args.near_axis_mm / 1000,
-                            stalled_steps=args.stalled_steps) for source in args.sources]
+                            stalled_steps=args.stalled_steps, went_in=args.went_in_mm / 1000)
+               for source in args.sources]
     print("\n\n".join("\n".join(r.lines(markdown=args.markdown)) for r in reports))
     if args.json:
         Path(args.json).write_text(json.dumps([r.to_dict() for r in reports], indent=2))
@@ -457,13 +460,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=("Reads per-episode evaluation rows (a run directory's eval_episodes.csv, "
                      "or a table written by `autoserl eval --episodes-csv`) and prints, per "
                      "evaluation, the failed episodes: their lateral offset from the target's "
-                     "axis at the end, how many ended near the axis, touched the clutter or sat "
-                     "still, and their median contact force. See autoserl.failures."))
+                     "axis at the end, how many ended near the axis (and of those how many "
+                     "went into the opening), touched the clutter or sat still, and their median "
+                     "contact force. See autoserl.failures."))
     fa.add_argument("sources", nargs="+", metavar="RUN_DIR_OR_TABLE",
                     help="run directories or episode tables (CSV)")
     fa.add_argument("--near-axis-mm", type=float, default=NEAR_AXIS * 1000,
                     help=f"a failure within this lateral offset ended at the opening "
                          f"(default {NEAR_AXIS * 1000:g} mm)")
+    fa.add_argument("--went-in-mm", type=float, default=WENT_IN * 1000,
+                    help=f"a failure near the axis that ended at least this deep went into the "
+                         f"opening: jammed or short (default {WENT_IN * 1000:g} mm)")
     fa.add_argument("--stalled-steps", type=int, default=STALLED_STEPS,
                     help=f"a failure whose last this-many steps kept one progress sat still "
                          f"(default {STALLED_STEPS})")
