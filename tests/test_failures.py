@@ -74,7 +74,7 @@ def test_a_run_is_tallied_per_evaluation_and_agrees_with_its_evaluations_log():
     ("usb_seed46_avx2_10000", 0, None),
     ("usb_seed47_avx2_10000", 0, None),
     ("usb_seed48_avx2_15000", 0, 6000),     # the page's section on the first 6,000 steps
-    ("usb_seed48_avx2_15000", 6001, None),  # and the one that follows the run to 12,000
+    ("usb_seed48_avx2_15000", 6001, None),  # and the one that follows the run to 15,000
     ("usb_seed49_avx2_15000", 0, 6000),
     ("usb_seed49_avx2_15000", 6001, None),
 ])
