@@ -94,9 +94,9 @@ def tally(rows: Sequence[dict[str, str]], step: int | None = None,
           went_in: float = WENT_IN) -> FailureTally:
     """The :class:`FailureTally` of one evaluation's episode rows."""
     failed = [r for r in rows if not int(r["success"])]
-    offsets = [v for v in (_number(r, "lateral_offset") for r in failed) if v is not None]
-    near = [r for r in failed
-            if (offset := _number(r, "lateral_offset")) is not None and offset < near_axis]
+    with_offset = [(r, v) for r in failed if (v := _number(r, "lateral_offset")) is not None]
+    offsets = [v for _, v in with_offset]
+    near = [r for r, v in with_offset if v < near_axis]
     depths = [v for v in (_number(r, "final_progress") for r in near) if v is not None]
     forces = [v for v in (_number(r, "contact_force") for r in failed) if v is not None]
     return FailureTally(
