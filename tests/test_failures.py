@@ -77,6 +77,8 @@ def test_a_run_is_tallied_per_evaluation_and_agrees_with_its_evaluations_log():
     ("usb_seed48_avx2_15000", 6001, None),  # and the one that follows the run to 15,000
     ("usb_seed49_avx2_15000", 0, 6000),
     ("usb_seed49_avx2_15000", 6001, None),
+    ("usb_seed50_avx2_10346", 0, None),
+    ("usb_seed51_avx2_10505", 0, None),
 ])
 def test_the_results_page_quotes_the_tables_the_command_prints(source, first, last):
     page = (RESULTS / "README.md").read_text()

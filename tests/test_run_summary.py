@@ -166,8 +166,11 @@ def test_totals_name_a_run_that_fell_and_one_that_cannot_tell(fallen_run):
 def test_the_results_page_quotes_the_totals_its_runs_give():
     # the "At a glance" block of docs/results/critics10_updates8 is this output, not a hand count
     page = (RESULTS / "README.md").read_text()
-    listed = page.split("`autoserl summary` over these nineteen run directories (`")[1]
+    listed = page.split("`autoserl summary` over these run directories (`")[1]
     runs = listed.split(" --budget 5000`")[0].split()
-    assert len(runs) == 19
+    # one directory per row of the at-a-glance table, so a run added to the page is counted
+    table = page.split("| task | seed | machine |")[1].split("\n\n")[0]
+    rows = [line for line in table.splitlines() if line.startswith(("| plug |", "| USB |"))]
+    assert len(runs) == len(set(runs)) == len(rows) >= 19
     block = "\n".join(totals_lines([summarize_run(RESULTS / r, budget=5000) for r in runs]))
     assert f"```\n{block}\n```" in page
