@@ -39,6 +39,25 @@ REQUIRED_COLUMNS = ("success", "final_progress", "lateral_offset", "stalled_step
 
 
 @dataclass(frozen=True)
+class FailureCriteria:
+    """The thresholds that sort a failed episode: near the axis, gone in, sat still."""
+
+    #: lateral offset (m) under which a failure ended at the opening
+    near_axis: float = NEAR_AXIS
+    #: final steps with one progress from which a failure sat still
+    stalled_steps: int = STALLED_STEPS
+    #: depth (m) from which a failure near the axis went into the opening
+    went_in: float = WENT_IN
+
+    def header(self) -> list[str]:
+        return ["step", "failed", "lateral offset at the end, median (range)",
+                f"near the axis (< {self.near_axis * 1000:g} mm)",
+                f"of them gone in (≥ {self.went_in * 1000:g} mm)",
+                "touched the clutter", f"sat still (≥ {self.stalled_steps} steps)",
+                "contact force, median"]
+
+
+@dataclass(frozen=True)
 class FailureTally:
     """The failed episodes of one evaluation (``step`` ``None`` for a replay table, which
     holds one evaluation's episodes and no step)."""
@@ -75,42 +94,31 @@ class FailureTally:
                 force]
 
 
-def header(near_axis: float = NEAR_AXIS, stalled_steps: int = STALLED_STEPS,
-           went_in: float = WENT_IN) -> list[str]:
-    return ["step", "failed", "lateral offset at the end, median (range)",
-            f"near the axis (< {near_axis * 1000:g} mm)",
-            f"of them gone in (≥ {went_in * 1000:g} mm)",
-            "touched the clutter", f"sat still (≥ {stalled_steps} steps)",
-            "contact force, median"]
-
-
 def _number(row: dict[str, str], key: str) -> float | None:
     cell = row[key]
     return float(cell) if cell not in ("", "None", "nan") else None
 
 
 def tally(rows: Sequence[dict[str, str]], step: int | None = None,
-          near_axis: float = NEAR_AXIS, stalled_steps: int = STALLED_STEPS,
-          went_in: float = WENT_IN) -> FailureTally:
+          criteria: FailureCriteria = FailureCriteria()) -> FailureTally:
     """The :class:`FailureTally` of one evaluation's episode rows."""
     failed = [r for r in rows if not int(r["success"])]
     with_offset = [(r, v) for r in failed if (v := _number(r, "lateral_offset")) is not None]
     offsets = [v for _, v in with_offset]
-    near = [r for r, v in with_offset if v < near_axis]
+    near = [r for r, v in with_offset if v < criteria.near_axis]
     depths = [v for v in (_number(r, "final_progress") for r in near) if v is not None]
     forces = [v for v in (_number(r, "contact_force") for r in failed) if v is not None]
     return FailureTally(
         step=step, episodes=len(rows), failed=len(failed), lateral_offsets=tuple(offsets),
         near_axis=len(near),
-        went_in=sum(v >= went_in for v in depths),
+        went_in=sum(v >= criteria.went_in for v in depths),
         clutter=sum(int(r["clutter_contacts"]) > 0 for r in failed),
-        stalled=sum(int(r["stalled_steps"]) >= stalled_steps for r in failed),
+        stalled=sum(int(r["stalled_steps"]) >= criteria.stalled_steps for r in failed),
         median_force=statistics.median(forces) if forces else None)
 
 
-def read_failures(path: str | Path, near_axis: float = NEAR_AXIS,
-                  stalled_steps: int = STALLED_STEPS,
-                  went_in: float = WENT_IN) -> list[FailureTally]:
+def read_failures(path: str | Path,
+                  criteria: FailureCriteria = FailureCriteria()) -> list[FailureTally]:
     """One :class:`FailureTally` per evaluation of a run directory's ``eval_episodes.csv``, or
     of an episode table file (a replay's, which gives one tally with ``step`` ``None``)."""
     path = Path(path)
@@ -131,12 +139,11 @@ def read_failures(path: str | Path, near_axis: float = NEAR_AXIS,
     if not rows:
         return []
     if "step" not in rows[0]:
-        return [tally(rows, None, near_axis, stalled_steps, went_in)]
+        return [tally(rows, None, criteria)]
     steps: dict[int, list[dict[str, str]]] = {}
     for row in rows:
         steps.setdefault(int(row["step"]), []).append(row)
-    return [tally(group, step, near_axis, stalled_steps, went_in)
-            for step, group in steps.items()]
+    return [tally(group, step, criteria) for step, group in steps.items()]
 
 
 @dataclass
@@ -147,9 +154,7 @@ class RunFailures:
     task: str | None
     seed: int | None
     tallies: list[FailureTally]
-    near_axis: float = NEAR_AXIS
-    stalled_steps: int = STALLED_STEPS
-    went_in: float = WENT_IN
+    criteria: FailureCriteria = FailureCriteria()
 
     def title(self) -> str:
         what = ", ".join(x for x in (self.task, None if self.seed is None else
@@ -157,7 +162,7 @@ class RunFailures:
         return f"{self.source}{f' ({what})' if what else ''}: failed evaluation episodes"
 
     def lines(self, markdown: bool = False) -> list[str]:
-        head = header(self.near_axis, self.stalled_steps, self.went_in)
+        head = self.criteria.header()
         body = [t.cells() for t in self.tallies]
         if markdown:
             rows = [head, ["---"] * len(head), *body]
@@ -169,19 +174,17 @@ class RunFailures:
 
     def to_dict(self) -> dict:
         return {"source": self.source, "task": self.task, "seed": self.seed,
-                "near_axis": self.near_axis, "stalled_steps": self.stalled_steps,
-                "went_in": self.went_in,
+                **asdict(self.criteria),
                 "evaluations": [{**asdict(t), "median_lateral_offset": t.median_lateral_offset}
                                 for t in self.tallies]}
 
 
-def run_failures(path: str | Path, near_axis: float = NEAR_AXIS,
-                 stalled_steps: int = STALLED_STEPS, went_in: float = WENT_IN) -> RunFailures:
+def run_failures(path: str | Path,
+                 criteria: FailureCriteria = FailureCriteria()) -> RunFailures:
     """:func:`read_failures` with the run's task and seed (from the run directory the table is
     in, where it has a ``run_config.json``)."""
     path = Path(path)
     config = read_run_config(path if path.is_dir() else path.parent)
     return RunFailures(source=path.name, task=config.get("task"),
                        seed=config.get("train", {}).get("seed"),
-                       tallies=read_failures(path, near_axis, stalled_steps, went_in),
-                       near_axis=near_axis, stalled_steps=stalled_steps, went_in=went_in)
+                       tallies=read_failures(path, criteria), criteria=criteria)

@@ -10,7 +10,7 @@ from test_evaluation import CoinEnv  # tests/ is on sys.path (pytest prepend imp
 from autoserl.atomic import atomic_write_csv
 from autoserl.cli import main
 from autoserl.evaluation import EPISODE_COLUMNS, EvalResult, evaluate
-from autoserl.failures import read_failures, run_failures
+from autoserl.failures import FailureCriteria, read_failures, run_failures
 from autoserl.plots import read_rows
 from autoserl.trainer import EVAL_EPISODE_FIELDS
 
@@ -46,7 +46,8 @@ def test_a_replay_table_is_tallied_over_its_failed_episodes_only(tmp_path):
     assert tally.median_force == pytest.approx(13.0)
     assert tally.offset_text() == "6.8 mm (0.5–25.0)"
     # the thresholds are the caller's: at 1 mm only the 0.5 mm miss is near the axis
-    (strict,) = read_failures(table, near_axis=0.001, stalled_steps=281, went_in=0.005)
+    strict_criteria = FailureCriteria(near_axis=0.001, stalled_steps=281, went_in=0.005)
+    (strict,) = read_failures(table, strict_criteria)
     assert strict.near_axis == 1 and strict.stalled == 0 and strict.went_in == 1
 
 

@@ -329,7 +329,7 @@ def summary_command(args: argparse.Namespace) -> int:
 
 
 def failures_command(args: argparse.Namespace) -> int:
-    from autoserl.failures import run_failures
+    from autoserl.failures import FailureCriteria, run_failures
 
     if args.near_axis_mm <= 0:
         raise ValueError(f"--near-axis-mm must be positive, got {args.near_axis_mm}")
@@ -337,9 +337,9 @@ def failures_command(args: argparse.Namespace) -> int:
         raise ValueError(f"--stalled-steps must be at least 1, got {args.stalled_steps}")
     if args.went_in_mm <= 0:
         raise ValueError(f"--went-in-mm must be positive, got {args.went_in_mm}")
-    reports = [run_failures(source, near_axis=args.near_axis_mm / 1000,
-                            stalled_steps=args.stalled_steps, went_in=args.went_in_mm / 1000)
-               for source in args.sources]
+    criteria = FailureCriteria(near_axis=args.near_axis_mm / 1000,
+                               stalled_steps=args.stalled_steps, went_in=args.went_in_mm / 1000)
+    reports = [run_failures(source, criteria) for source in args.sources]
     print("\n\n".join("\n".join(r.lines(markdown=args.markdown)) for r in reports))
     if args.json:
         Path(args.json).write_text(json.dumps([r.to_dict() for r in reports], indent=2))
