@@ -1,6 +1,7 @@
 """Training curves of a run directory (the paper's Fig. 4): evaluation success and intervention
 steps per episode against env steps, with the step where intervention termination fired; and,
-for a run that logged them, where in each episode the interventions acted."""
+for a run that logged them, where in each episode the interventions acted. Several runs (seeds,
+or one setting changed) overlay on shared axes, one colour each."""
 
 from __future__ import annotations
 
@@ -163,3 +164,70 @@ def plot_segments(ax, episodes: list[dict[str, str]], segments: list[dict[str, s
     ax.set_title("where the interventions acted", fontsize=9)
     ax.legend(fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
+
+
+def plot_runs(run_dirs: list[str | Path], out: str | Path, labels: list[str] | None = None,
+              budget: int | None = None) -> Path:
+    """Write ``out`` (PNG): several runs' evaluation success and intervention steps per episode
+    on shared axes, one colour per run, each run's termination a dashed line in its colour, and
+    ``budget`` (env steps) a grey line. For runs that differ in one setting or one seed, where
+    side-by-side single-run figures make the eye do the subtraction."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = overlay_figure(run_dirs, labels, budget)
+    out = Path(out)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def overlay_figure(run_dirs: list[str | Path], labels: list[str] | None = None,
+                   budget: int | None = None):
+    """The figure :func:`plot_runs` writes (a matplotlib ``Figure``, two axes)."""
+    import matplotlib.pyplot as plt
+
+    run_dirs = [Path(d) for d in run_dirs]
+    labels = list(labels) if labels else [d.name for d in run_dirs]
+    if len(labels) != len(run_dirs):
+        raise ValueError(f"{len(labels)} labels for {len(run_dirs)} run directories: give one "
+                         "--label per run directory, in the same order, or none")
+    runs = [read_rows(d / "episodes.csv") for d in run_dirs]
+    for run_dir, episodes in zip(run_dirs, runs):
+        if not episodes:
+            raise ValueError(f"{run_dir} has no episodes.csv rows yet: is it a training run "
+                             "directory?")
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    for i, (run_dir, label, episodes) in enumerate(zip(run_dirs, labels, runs)):
+        colour = f"C{i % 10}"
+        config = read_run_config(run_dir)
+        steps = [int(r["step"]) for r in episodes]
+        fired = termination_index(episodes)
+        if config.get("method") == "autoserl" and fired is None:
+            label = f"{label} (no termination)"
+        elif config.get("method") == "autoserl":
+            label = f"{label} (termination at step {steps[fired]:,})"
+            for ax in (ax1, ax2):
+                ax.axvline(steps[fired], c=colour, ls="--", lw=1)
+        points = evaluation_points(read_rows(run_dir / "evaluations.csv"))
+        ax1.plot([p[0] for p in points], [p[1] for p in points], "o-", c=colour, ms=4,
+                 label=label)
+        ax2.plot(steps, [int(r["intervention_steps"]) for r in episodes], ".-", c=colour,
+                 ms=3, lw=1)
+    if budget is not None:
+        for ax in (ax1, ax2):
+            ax.axvline(budget, c="grey", lw=1.5, alpha=0.6)
+        ax1.text(budget, 2, f" budget {budget:,}", color="grey", fontsize=8)
+    ax1.set_ylim(-3, 108)
+    ax1.set_ylabel("evaluation success (%)")
+    ax1.legend(fontsize=8, loc="upper left")
+    ax1.grid(alpha=0.3)
+    ax2.set_xlabel("env steps")
+    ax2.set_ylabel("intervention steps\nper training episode")
+    ax2.grid(alpha=0.3)
+    tasks = sorted({read_run_config(d).get("task", "?") for d in run_dirs})
+    ax1.set_title(", ".join(tasks))
+    fig.tight_layout()
+    return fig

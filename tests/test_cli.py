@@ -63,3 +63,18 @@ def test_help_lists_commands():
     assert out.returncode == 0 and "interventions" in out.stdout
     out = run("autoserl-bench", "no-such-command")
     assert out.returncode == 2 and "invalid choice" in out.stderr
+
+
+def test_plot_overlays_several_runs_and_asks_where_to_write_it(tmp_path):
+    results = Path(__file__).resolve().parents[1] / "docs" / "results" / "critics10_updates8"
+    runs = [str(results / name)
+            for name in ("usb_seed50_avx2_10346", "usb_seed51_avx2_10505")]
+    out = run("autoserl", "plot", *runs)
+    assert out.returncode == 2 and "name the PNG to write with -o" in out.stderr
+    out = run("autoserl", "plot", *runs, "--label", "seed 50", "--budget", "5000")
+    assert out.returncode == 2 and "name the PNG" in out.stderr
+    out = run("autoserl", "plot", *runs, "--label", "seed 50", "-o", str(tmp_path / "o.png"))
+    assert out.returncode == 2 and "1 labels for 2 run directories" in out.stderr
+    out = run("autoserl", "plot", *runs, "--budget", "5000", "-o", str(tmp_path / "o.png"))
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "o.png").read_bytes().startswith(b"\x89PNG")

@@ -307,9 +307,15 @@ def takeover_command(args: argparse.Namespace) -> int:
 
 
 def plot_curves(args: argparse.Namespace) -> int:
-    from autoserl.plots import plot_run
+    from autoserl.plots import plot_run, plot_runs
 
-    out = plot_run(args.run_dir, args.out or Path(args.run_dir) / "curves.png")
+    if len(args.run_dir) == 1 and not args.label and args.budget is None:
+        out = plot_run(args.run_dir[0], args.out or Path(args.run_dir[0]) / "curves.png")
+    else:
+        if not args.out:
+            raise ValueError("several runs (or --label, --budget) draw one overlay: name the "
+                             "PNG to write with -o")
+        out = plot_runs(args.run_dir, args.out, labels=args.label, budget=args.budget)
     print(f"curves written to {out}")
     return 0
 
@@ -432,9 +438,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     to.add_argument("--no-progress", action="store_true", help="no progress bar")
     to.set_defaults(func=takeover_command)
 
-    pl = sub.add_parser("plot", help="plot a run's success and intervention curves (PNG)")
-    pl.add_argument("run_dir", help="a run directory written by `autoserl train`")
-    pl.add_argument("-o", "--out", help="PNG to write (default RUN_DIR/curves.png)")
+    pl = sub.add_parser("plot", help="plot a run's success and intervention curves (PNG); "
+                        "several runs on shared axes")
+    pl.add_argument("run_dir", nargs="+",
+                    help="run directories written by `autoserl train`; with one, its three "
+                         "panels; with several, their curves overlaid, one colour each")
+    pl.add_argument("-o", "--out", help="PNG to write (default RUN_DIR/curves.png for one run; "
+                                        "required for several)")
+    pl.add_argument("--label", action="append",
+                    help="legend name of a run in the overlay, once per run directory in order "
+                         "(default: the directory names)")
+    pl.add_argument("--budget", type=int, metavar="STEPS",
+                    help="draw a line at this env step in the overlay (e.g. 5000)")
     pl.set_defaults(func=plot_curves)
 
     su = sub.add_parser(
