@@ -8,11 +8,14 @@ at 50/50, at or above 45/50 in every later evaluation), answered the same way fo
 instead of read off the CSVs by hand. ``autoserl summary RUN [RUN ...]`` prints them, and for
 several runs of one task and method, how many of them did each (:func:`group_totals`): the
 acceptance asks "over three seeds", and a seed fixes one run only on one machine's kernels.
+Runs of one task and method that were trained with different settings (``l_term 10`` beside
+``l_term 50``) are counted apart, each group named by the settings that set it apart.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import json
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -57,6 +60,9 @@ class RunSummary:
     training_wins: int = 0
     episodes_after_termination: int = 0
     wins_after_termination: int = 0
+    #: what the run was trained and judged with: ``run_config.json`` flattened to dotted keys
+    #: (``interventions.l_term``) with JSON values, less :data:`NOT_SETTINGS`
+    settings: dict[str, str] = field(default_factory=dict)
 
     @property
     def held(self) -> bool | None:
@@ -129,6 +135,21 @@ class RunSummary:
                 "best_within_budget": asdict(best) if best else None}
 
 
+#: run_config keys that do not change what a run learns or how it is judged: the seed (runs of
+#: several seeds are what the totals count), how far it was followed, and its logging
+NOT_SETTINGS = frozenset({"train.seed", "train.total_steps", "train.progress", "train.log_every",
+                          "train.checkpoint_every"})
+
+
+def flat_settings(config: dict, prefix: str = "") -> Iterator[tuple[str, str]]:
+    """``(dotted key, JSON value)`` for every leaf of a run config, less :data:`NOT_SETTINGS`."""
+    for key, value in config.items():
+        if isinstance(value, dict):
+            yield from flat_settings(value, f"{prefix}{key}.")
+        elif f"{prefix}{key}" not in NOT_SETTINGS:
+            yield f"{prefix}{key}", json.dumps(value)
+
+
 def summarize_run(run_dir: str | Path, hold: float = 0.9,
                   budget: int | None = None) -> RunSummary:
     """Read ``run_dir``'s ``evaluations.csv``, ``episodes.csv`` and ``run_config.json``.
@@ -153,6 +174,7 @@ def summarize_run(run_dir: str | Path, hold: float = 0.9,
     summary = RunSummary(
         run_dir=str(run_dir), task=config.get("task", "?"), method=config.get("method", "?"),
         seed=config.get("train", {}).get("seed"), hold=hold, budget=budget, evaluations=evals,
+        settings=dict(flat_settings(config)),
         last_step=max([int(r["step"]) for r in episodes] + [e.step for e in evals]
                       + [int(r["step"]) for r in read_rows(run_dir / "learner.csv")]))
     for i, e in enumerate(evals):
@@ -174,17 +196,21 @@ def summarize_run(run_dir: str | Path, hold: float = 0.9,
 @dataclass
 class Totals:
     """Several runs of one task and method counted together: how many reached full success (and
-    within the budget), and how many of those with a later evaluation held it."""
+    within the budget), and how many of those with a later evaluation held it. ``settings``
+    are the values that set these runs apart from the other runs of the same task and method
+    that were summarized with them (empty when all were trained alike)."""
 
     task: str
     method: str
     runs: list[RunSummary]
+    settings: dict[str, str] = field(default_factory=dict)
 
     def lines(self) -> list[str]:
         n = len(self.runs)
         seeds = ", ".join("?" if r.seed is None else str(r.seed) for r in self.runs)
-        out = [f"{self.task}, {self.method}: {n} run{'s' * (n != 1)} "
-               f"(seed{'s' * (n != 1)} {seeds})"]
+        apart = ", ".join(f"{k} {v}" for k, v in self.settings.items())
+        out = [f"{self.task}, {self.method}{f' ({apart})' if apart else ''}: {n} "
+               f"run{'s' * (n != 1)} (seed{'s' * (n != 1)} {seeds})"]
         full = sorted(r.first_full.step for r in self.runs if r.first_full is not None)
         steps = (f" (at step{'s' * (len(full) != 1)} {', '.join(map(str, full))})"
                  if full else "")
@@ -208,11 +234,23 @@ class Totals:
 
 
 def group_totals(summaries: Sequence[RunSummary]) -> list[Totals]:
-    """The runs grouped by task and method, in the order each pair first appears."""
-    groups: dict[tuple[str, str], list[RunSummary]] = {}
+    """The runs grouped by task and method, in the order each pair first appears; within a pair,
+    by the settings recorded by all its runs whose values differ between them, so that runs
+    trained differently are never counted as seeds of one configuration. A setting some run
+    does not record (an older run config) splits nothing."""
+    pairs: dict[tuple[str, str], list[RunSummary]] = {}
     for s in summaries:
-        groups.setdefault((s.task, s.method), []).append(s)
-    return [Totals(task, method, runs) for (task, method), runs in groups.items()]
+        pairs.setdefault((s.task, s.method), []).append(s)
+    totals = []
+    for (task, method), runs in pairs.items():
+        common = set.intersection(*(set(r.settings) for r in runs))
+        apart = sorted(k for k in common if len({r.settings[k] for r in runs}) > 1)
+        groups: dict[tuple[str, ...], list[RunSummary]] = {}
+        for r in runs:
+            groups.setdefault(tuple(r.settings[k] for k in apart), []).append(r)
+        totals += [Totals(task, method, group, dict(zip(apart, values)))
+                   for values, group in groups.items()]
+    return totals
 
 
 def totals_lines(summaries: Sequence[RunSummary]) -> list[str]:

@@ -174,3 +174,28 @@ def test_the_results_page_quotes_the_totals_its_runs_give():
     assert len(runs) == len(set(runs)) == len(rows) >= 19
     block = "\n".join(totals_lines([summarize_run(RESULTS / r, budget=5000) for r in runs]))
     assert f"```\n{block}\n```" in page
+
+
+def test_totals_count_runs_trained_with_other_settings_apart(tmp_path):
+    import shutil
+
+    # seed 51's logs as if it had run with the paper's l_term 10: one setting apart
+    moved = tmp_path / "usb_seed51_lterm10"
+    shutil.copytree(RESULTS / "usb_seed51_avx2_10505", moved)
+    config = json.loads((moved / "run_config.json").read_text())
+    config["interventions"]["l_term"] = 10
+    (moved / "run_config.json").write_text(json.dumps(config))
+    runs = [summarize_run(RESULTS / "usb_seed50_avx2_10346", budget=5000),
+            summarize_run(moved, budget=5000),
+            summarize_run(RESULTS / "usb_seed49_avx2_15000", budget=5000)]
+    groups = group_totals(runs)
+    assert [(g.settings, [r.seed for r in g.runs]) for g in groups] == [
+        ({"interventions.l_term": "50"}, [50, 49]), ({"interventions.l_term": "10"}, [51])]
+    assert groups[0].lines()[0] == ("usb_insertion, autoserl (interventions.l_term 50): 2 runs "
+                                    "(seeds 50, 49)")
+    assert groups[1].lines()[:2] == [
+        "usb_insertion, autoserl (interventions.l_term 10): 1 run (seed 51)",
+        "  full success      1 of 1 (at step 9021)"]
+    # seeds and how far a run was followed are what the totals count across, not settings
+    (alike,) = group_totals(runs[::2])
+    assert alike.settings == {} and [r.seed for r in alike.runs] == [50, 49]
