@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from typing import Any
 
 
 def read_rows(path: str | Path) -> list[dict[str, str]]:
@@ -24,6 +25,19 @@ def read_run_config(run_dir: str | Path) -> dict:
     """A run's ``run_config.json`` (every setting it ran with); empty when there is none."""
     path = Path(run_dir) / "run_config.json"
     return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def flatten_config(config: dict, prefix: str = "") -> dict[str, Any]:
+    """A run config's leaves under dotted keys (``interventions.l_term``); an empty section
+    (``env_options: {}``) is a leaf of its own."""
+    flat: dict[str, Any] = {}
+    for key, value in config.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict) and value:
+            flat.update(flatten_config(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
 
 
 def termination_index(episodes: list[dict[str, str]]) -> int | None:

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from autoserl.machine import MACHINE_LOG
-from autoserl.plots import read_rows, read_run_config
+from autoserl.plots import flatten_config, read_rows, read_run_config
 
 #: the logs compared, in the order a reader wants the first difference: what happened in the
 #: episodes before what the learner logged
@@ -105,17 +105,6 @@ class RunComparison:
         return {**asdict(self), "same_path": self.same_path}
 
 
-def _flatten(config: dict, prefix: str = "") -> dict[str, Any]:
-    flat: dict[str, Any] = {}
-    for key, value in config.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict) and value:
-            flat.update(_flatten(value, name + "."))
-        else:
-            flat[name] = value
-    return flat
-
-
 def _machines(run_dir: Path) -> list[str]:
     """Each distinct machine a run started or resumed on, as ``cpu, kernel level``."""
     path = run_dir / MACHINE_LOG
@@ -168,7 +157,7 @@ def compare_runs(reference: str | Path, run: str | Path) -> RunComparison:
     limit = min(budgets) + (budgets[0] == budgets[1])
     result = RunComparison(reference=str(ref_dir), run=str(run_dir), limit=limit,
                            reference_machines=_machines(ref_dir), run_machines=_machines(run_dir))
-    ref_flat, run_flat = _flatten(ref_config), _flatten(run_config)
+    ref_flat, run_flat = flatten_config(ref_config), flatten_config(run_config)
     for key in sorted(set(ref_flat) | set(run_flat)):
         if key not in PATH_NEUTRAL_SETTINGS and ref_flat.get(key) != run_flat.get(key):
             result.settings.append((key, ref_flat.get(key), run_flat.get(key)))

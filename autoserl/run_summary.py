@@ -15,11 +15,11 @@ Runs of one task and method that were trained with different settings (``l_term 
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from autoserl.plots import read_rows, read_run_config, termination_index
+from autoserl.plots import flatten_config, read_rows, read_run_config, termination_index
 
 
 @dataclass(frozen=True)
@@ -141,15 +141,6 @@ NOT_SETTINGS = frozenset({"train.seed", "train.total_steps", "train.progress", "
                           "train.checkpoint_every"})
 
 
-def flat_settings(config: dict, prefix: str = "") -> Iterator[tuple[str, str]]:
-    """``(dotted key, JSON value)`` for every leaf of a run config, less :data:`NOT_SETTINGS`."""
-    for key, value in config.items():
-        if isinstance(value, dict):
-            yield from flat_settings(value, f"{prefix}{key}.")
-        elif f"{prefix}{key}" not in NOT_SETTINGS:
-            yield f"{prefix}{key}", json.dumps(value)
-
-
 def summarize_run(run_dir: str | Path, hold: float = 0.9,
                   budget: int | None = None) -> RunSummary:
     """Read ``run_dir``'s ``evaluations.csv``, ``episodes.csv`` and ``run_config.json``.
@@ -174,7 +165,8 @@ def summarize_run(run_dir: str | Path, hold: float = 0.9,
     summary = RunSummary(
         run_dir=str(run_dir), task=config.get("task", "?"), method=config.get("method", "?"),
         seed=config.get("train", {}).get("seed"), hold=hold, budget=budget, evaluations=evals,
-        settings=dict(flat_settings(config)),
+        settings={key: json.dumps(value) for key, value in flatten_config(config).items()
+                  if key not in NOT_SETTINGS},
         last_step=max([int(r["step"]) for r in episodes] + [e.step for e in evals]
                       + [int(r["step"]) for r in read_rows(run_dir / "learner.csv")]))
     for i, e in enumerate(evals):
