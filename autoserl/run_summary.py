@@ -227,19 +227,21 @@ class Totals:
 
 def group_totals(summaries: Sequence[RunSummary]) -> list[Totals]:
     """The runs grouped by task and method, in the order each pair first appears; within a pair,
-    by the settings recorded by all its runs whose values differ between them, so that runs
-    trained differently are never counted as seeds of one configuration. A setting some run
-    does not record (an older run config) splits nothing."""
+    by the settings whose values differ between its runs, so that runs trained differently are
+    never counted as seeds of one configuration. A setting one run records and another does not
+    (an env option set in one run only, or a run config of older code) differs too, shown as
+    ``–`` where it is missing: two runs are counted together only when nothing tells them
+    apart."""
     pairs: dict[tuple[str, str], list[RunSummary]] = {}
     for s in summaries:
         pairs.setdefault((s.task, s.method), []).append(s)
     totals = []
     for (task, method), runs in pairs.items():
-        common = set.intersection(*(set(r.settings) for r in runs))
-        apart = sorted(k for k in common if len({r.settings[k] for r in runs}) > 1)
+        keys = set().union(*(r.settings for r in runs))
+        apart = sorted(k for k in keys if len({r.settings.get(k, "–") for r in runs}) > 1)
         groups: dict[tuple[str, ...], list[RunSummary]] = {}
         for r in runs:
-            groups.setdefault(tuple(r.settings[k] for k in apart), []).append(r)
+            groups.setdefault(tuple(r.settings.get(k, "–") for k in apart), []).append(r)
         totals += [Totals(task, method, group, dict(zip(apart, values)))
                    for values, group in groups.items()]
     return totals

@@ -59,8 +59,10 @@ def fallen_run(tmp_path):
     _write(tmp_path / "episodes.csv", [
         {"step": 300 * i, "episode": i, "success": int(i % 2 == 0),
          "interventions_active": int(i < 3)} for i in range(1, 11)])
-    (tmp_path / "run_config.json").write_text(json.dumps(
-        {"task": "usb_insertion", "method": "autoserl", "train": {"seed": 7}}))
+    # the settings a trainer writes, those of a published USB run, under another seed
+    config = json.loads((RESULTS / "usb_seed40_10000" / "run_config.json").read_text())
+    config["train"]["seed"] = 7
+    (tmp_path / "run_config.json").write_text(json.dumps(config))
     return tmp_path
 
 
@@ -199,6 +201,16 @@ def test_totals_count_runs_trained_with_other_settings_apart(tmp_path):
     # seeds and how far a run was followed are what the totals count across, not settings
     (alike,) = group_totals(runs[::2])
     assert alike.settings == {} and [r.seed for r in alike.runs] == [50, 49]
+    # a setting only one run records tells them apart too: an env option set in one run only
+    config["env_options"] = {"clutter": False}
+    (moved / "run_config.json").write_text(json.dumps(config))
+    split = group_totals([runs[0], summarize_run(moved, budget=5000)])
+    assert [g.settings for g in split] == [
+        {"env_options": "{}", "env_options.clutter": "–", "interventions.l_term": "50"},
+        {"env_options": "–", "env_options.clutter": "false", "interventions.l_term": "10"}]
+    assert split[0].lines()[0].startswith(
+        "usb_insertion, autoserl (env_options {}, env_options.clutter –, interventions.l_term "
+        "50): 1 run")
 
 
 def test_the_l_term_10_page_quotes_the_totals_of_both_settings():
