@@ -213,10 +213,10 @@ def overlay_figure(run_dirs: list[str | Path], labels: list[str] | None = None,
         if not episodes:
             raise ValueError(f"{run_dir} has no episodes.csv rows yet: is it a training run "
                              "directory?")
+    configs = [read_run_config(d) for d in run_dirs]
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
-    for i, (run_dir, label, episodes) in enumerate(zip(run_dirs, labels, runs)):
+    for i, (run_dir, label, episodes, config) in enumerate(zip(run_dirs, labels, runs, configs)):
         colour = f"C{i % 10}"
-        config = read_run_config(run_dir)
         steps = [int(r["step"]) for r in episodes]
         fired = termination_index(episodes)
         if config.get("method") == "autoserl" and fired is None:
@@ -241,7 +241,7 @@ def overlay_figure(run_dirs: list[str | Path], labels: list[str] | None = None,
     ax2.set_xlabel("env steps")
     ax2.set_ylabel("intervention steps\nper training episode")
     ax2.grid(alpha=0.3)
-    tasks = sorted({read_run_config(d).get("task", "?") for d in run_dirs})
+    tasks = sorted({config.get("task", "?") for config in configs})
     ax1.set_title(", ".join(tasks))
     fig.tight_layout()
     return fig
