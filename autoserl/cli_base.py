@@ -8,6 +8,8 @@ import importlib
 import sys
 from typing import Sequence
 
+from autoserl.errors import OperatorError
+
 
 def build_parser(prog: str, description: str, package: str, modules: Sequence[str],
                  version: str | None = None) -> argparse.ArgumentParser:
@@ -21,7 +23,8 @@ def build_parser(prog: str, description: str, package: str, modules: Sequence[st
 
 
 def run(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> int:
-    """Parse, dispatch, and turn bad input (``ValueError``) into a one-line error, exit 2."""
+    """Parse, dispatch, and turn bad input (``ValueError``) into a one-line error, exit 2, and a
+    failure at the robot (:class:`~autoserl.errors.OperatorError`) into one line, exit 1."""
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
@@ -34,3 +37,6 @@ def run(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2
+    except OperatorError as exc:
+        print(f"{parser.prog}: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1

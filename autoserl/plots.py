@@ -24,7 +24,14 @@ def read_rows(path: str | Path) -> list[dict[str, str]]:
 def read_run_config(run_dir: str | Path) -> dict:
     """A run's ``run_config.json`` (every setting it ran with); empty when there is none."""
     path = Path(run_dir) / "run_config.json"
-    return json.loads(path.read_text()) if path.is_file() else {}
+    if not path.is_file():
+        return {}
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not valid JSON ({exc.msg}, line {exc.lineno}): the run's "
+                         f"settings cannot be read; restore the file (`autoserl train` writes it "
+                         f"at the start of a run) or start a new --run-dir") from None
 
 
 def flatten_config(config: dict, prefix: str = "") -> dict[str, Any]:

@@ -225,7 +225,10 @@ def make_env(task: str = "kinematic_insertion", obs_mode: str = "state", seed: i
         raise ValueError(f"unknown kinematic task {task!r}; this module provides {TASKS}")
     if obs_mode != "state":
         raise ValueError("the kinematic cell has state observations only (obs_mode='state')")
-    env = KinematicInsertionEnv(**options)
+    try:
+        env = KinematicInsertionEnv(**options)
+    except TypeError as exc:
+        raise ValueError(f"make_env({task!r}): {exc}") from None
     if seed is not None:
         env.reset(seed=seed)
     return env

@@ -12,6 +12,7 @@ from typing import Any, Callable
 import numpy as np
 
 from autoserl.demo import Demonstration
+from autoserl.errors import OperatorError
 from real.interfaces import Teleop
 
 __all__ = [
@@ -24,7 +25,7 @@ __all__ = [
 ]
 
 
-class DemoAborted(RuntimeError):
+class DemoAborted(OperatorError, RuntimeError):
     """The operator aborted the demonstration, or it ended without success."""
 
 

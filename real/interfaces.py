@@ -19,6 +19,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from autoserl.errors import OperatorError
+
 __all__ = [
     "Arm",
     "ArmState",
@@ -40,7 +42,7 @@ __all__ = [
 # --- errors ------------------------------------------------------------------------------------
 
 
-class DriverError(RuntimeError):
+class DriverError(OperatorError, RuntimeError):
     """Base of every driver failure; the env stops the arm before it propagates."""
 
 
@@ -60,7 +62,7 @@ class NotConnected(DriverError):
     """A device method was called before ``connect()`` or after ``disconnect()``."""
 
 
-class MissingDriverPackage(ImportError):
+class MissingDriverPackage(OperatorError, ImportError):
     """The SDK a driver needs is not installed; the message names the pip package."""
 
 

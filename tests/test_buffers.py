@@ -238,19 +238,29 @@ _WRITER = textwrap.dedent("""
 """)
 
 
-def test_killed_save_never_leaves_a_broken_file(tmp_path):
-    """SIGKILL a process while it rewrites a ~64 MB buffer file: what is left always loads."""
-    path = tmp_path / "buffer.npz"
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+def _kill_mid_save(path: Path, env: dict) -> bool:
+    """Start the writer, SIGKILL it while its temporary file is being written; whether the kill
+    landed there (SIGKILL skips the cleanup, so the temporary file is left behind)."""
     proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(path)], stdout=subprocess.PIPE,
                             text=True, env=env)
     try:
         assert proc.stdout is not None
         proc.stdout.readline()  # one complete save done
-        time.sleep(0.15)  # now, most likely, in the middle of the next one
+        deadline = time.monotonic() + 60
+        while not list(path.parent.glob(path.name + ".*.tmp")):
+            assert time.monotonic() < deadline, "the writer never started another save"
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
+    return bool(list(path.parent.glob(path.name + ".*.tmp")))
+
+
+def test_killed_save_never_leaves_a_broken_file(tmp_path):
+    """SIGKILL a process while it rewrites a ~64 MB buffer file: what is left always loads."""
+    path = tmp_path / "buffer.npz"
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    # The kill can land just after a save's rename; then try again with a new writer.
+    assert any(_kill_mid_save(path, env) for _ in range(5)), "no kill landed mid-save"
     loaded = ReplayBuffer.load(path)
     assert len(loaded) == 4000
     assert np.unique(loaded._rewards).size == 1  # one whole version, not a mixture

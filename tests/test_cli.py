@@ -4,6 +4,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+from autoserl.cli import main
 from benchmark.kinematic import record_demo
 
 BIN = Path(sys.executable).parent
@@ -78,3 +81,30 @@ def test_plot_overlays_several_runs_and_asks_where_to_write_it(tmp_path):
     out = run("autoserl", "plot", *runs, "--budget", "5000", "-o", str(tmp_path / "o.png"))
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "o.png").read_bytes().startswith(b"\x89PNG")
+
+
+@pytest.mark.parametrize("options,message", [
+    ('{"bogus": 1}', "make_env('kinematic_insertion'): KinematicInsertionEnv.__init__() got an "
+                     "unexpected keyword argument 'bogus'"),
+    ("[1]", "--env-options must be a JSON object of make_env options such as "
+            "'{\"clutter\": false}', got a list"),
+    ("{bad", "--env-options is not valid JSON (Expecting property name enclosed in double "
+             "quotes, column 2)"),
+])
+def test_train_names_a_bad_env_option_and_writes_no_run(tmp_path, capsys, options, message):
+    run_dir = tmp_path / "run"
+    assert main(["train", "--task", "kinematic_insertion", "--steps", "5", "--run-dir",
+                 str(run_dir), "--env-options", options, "--no-progress"]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith(f"autoserl: error: {message}")
+    assert not (run_dir / "run_config.json").exists()
+
+
+def test_resume_names_a_run_config_that_is_not_json(tmp_path, capsys):
+    (tmp_path / "run_config.json").write_text('{"task": "kinematic_insertion", ')
+    assert main(["train", "--run-dir", str(tmp_path), "--resume", "--no-progress"]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line == (f"autoserl: error: {tmp_path / 'run_config.json'} is not valid JSON "
+                    "(Expecting property name enclosed in double quotes, line 1): the run's "
+                    "settings cannot be read; restore the file (`autoserl train` writes it at "
+                    "the start of a run) or start a new --run-dir")

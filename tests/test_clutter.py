@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from independent_world import IndependentWorld
 
-pytest.importorskip("mani_skill")
-
-import benchmark  # noqa: E402
-from autoserl.planning.collision import CollisionWorld  # noqa: E402
-from autoserl.scene import SceneDescription  # noqa: E402
-from benchmark.assets import TASK_CLUTTER, load_asset  # noqa: E402
-from benchmark.tasks import task_class  # noqa: E402
+import benchmark
+from autoserl.planning.collision import CollisionWorld
+from autoserl.scene import SceneDescription
+from benchmark.assets import TASK_CLUTTER, load_asset
+from benchmark.tasks import task_class
 
 # The cell the shipped demos were recorded in (they replay bit for bit there); the ideal cell
 # without reset error ("off") starts the open-loop insertion demos 2 mm from where they were
@@ -90,10 +89,14 @@ def test_the_scene_description_holds_the_clutter(task):
     assert clutter.manifest["decomposition"]["method"] == "coacd"
 
 
-def _clutter_world(task: str) -> CollisionWorld:
+def _clutter_scene(task: str) -> SceneDescription:
     scene = benchmark.scene_description(task)
-    return CollisionWorld(SceneDescription([scene.fixtures[-1]], held_object=scene.held_object,
-                                           end_effector=scene.end_effector), margin=0.0)
+    return SceneDescription([scene.fixtures[-1]], held_object=scene.held_object,
+                            end_effector=scene.end_effector)
+
+
+def _clutter_world(task: str) -> CollisionWorld:
+    return CollisionWorld(_clutter_scene(task), margin=0.0)
 
 
 def _dense(start: np.ndarray, poses: np.ndarray, step: float = 0.0005) -> list[np.ndarray]:
@@ -127,8 +130,14 @@ def test_the_planner_keeps_off_the_clutter_and_refuses_a_goal_inside_it(task):
         with benchmark.make_planner(task, env) as planner:
             result = planner.plan(start, goal)
             assert result.ok, result.reason
-            clearance = min(world.distance(p, 0.05) for p in _dense(start, result.poses))
+            path = _dense(start, result.poses)
+            clearance = min(world.distance(p, 0.05) for p in path)
             assert clearance > 0.0  # the whole path, densely, stays off the clutter
+            check = IndependentWorld(_clutter_scene(task))  # ... also measured another way
+            try:
+                assert min(check.distance(p) for p in path) > 0.0
+            finally:
+                check.close()
             inside = env.unwrapped.inserted_pose.copy()
             inside[:3] += INSIDE[task]
             assert world.distance(inside, 0.05) < -planner.contact_tolerance

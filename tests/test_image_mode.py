@@ -9,10 +9,6 @@ import numpy as np
 import pytest
 
 import benchmark
-from benchmark.tasks.contract import render_device_problem
-
-pytestmark = pytest.mark.skipif(render_device_problem() is not None,
-                                reason="no Vulkan render device (scripts/setup.sh installs one)")
 
 
 def test_the_ur5_cell_gives_two_distinct_wrist_images():

@@ -22,13 +22,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-pytest.importorskip("mani_skill")
-
-import benchmark  # noqa: E402
-from autoserl.evaluation import evaluate  # noqa: E402
-from autoserl.intervention import AutoIntervention, InterventionConfig, InterventionWrapper  # noqa: E402
-from autoserl.pose import compose, inverse, quat_to_rotvec, rotation_distance  # noqa: E402
-from benchmark.tasks.imperfections import (  # noqa: E402
+import benchmark
+from autoserl.evaluation import evaluate
+from autoserl.intervention import AutoIntervention, InterventionConfig, InterventionWrapper
+from autoserl.pose import compose, inverse, quat_to_rotvec, rotation_distance
+from benchmark.tasks.imperfections import (
     CellImperfections,
     GraspVariation,
     SensorNoise,

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from autoserl.intervention import AutoIntervention, InterventionConfig, InterventionWrapper
 from autoserl.planning import PlanResult, StraightLinePlanner
-from autoserl.pose import translation_distance
+from autoserl.pose import apply_action, translation_distance
 from benchmark.kinematic import KinematicInsertionEnv, record_demo
 
 PUSH_DOWN = np.array([0, 0, -0.5, 0, 0, 0], dtype=np.float32)
@@ -333,12 +333,16 @@ def test_state_dict_round_trip_continues_exactly(demo):
     twin = AutoIntervention(demo, cfg)
     twin.load_state_dict(state)
     pose = obs["state"]["tcp_pose"]
+    events = []
     for _ in range(40):
         a, b = ctl.step(pose), twin.step(pose)
         assert (a.kind, a.event) == (b.kind, b.event)
+        events.append(a.event)
         if a.action is not None:
             np.testing.assert_array_equal(a.action, b.action)
-            pose = env.safety_box.clip(pose)  # any deterministic stand-in for motion
+            # the commanded motion, exactly: the move reaches rp0 and the replay starts
+            pose = env.safety_box.clip(apply_action(pose, a.action, env.scale))
+    assert "recovery-replay-start" in events
     assert twin.state_dict() == ctl.state_dict()
 
 

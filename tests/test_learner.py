@@ -330,12 +330,19 @@ def test_state_dict_round_trip_continues_identically(tmp_path):
 
 def test_state_normalizer_uses_demo_statistics_with_a_floor():
     buf = filled_replay()
+    first = f"state/{SPEC.state_keys[0]}"
+    buf._obs[first][:buf.size, 0] = 0.7  # a dim the demo never moves (a constant quaternion)
     agent = SACAgent(SPEC, 6, SACConfig(device="cpu", compile=False), seed=0)
     mean, std = agent.fit_state_normalizer(buf)
     flat = np.concatenate([buf.stored_observations(f"state/{k}") for k in SPEC.state_keys], 1)
     np.testing.assert_allclose(mean.numpy(), flat.mean(0), rtol=1e-5, atol=1e-6)
-    assert float(std.min()) >= 0.01
+    assert float(std[0]) == pytest.approx(0.01)  # the floor, not the dim's std of 0
+    np.testing.assert_allclose(std[1:].numpy(), flat.std(0)[1:], rtol=1e-5)
     torch.testing.assert_close(agent.target_critic.normalizer.mean, mean)
+    x = torch.as_tensor(flat[:4], dtype=torch.float32)
+    torch.testing.assert_close(agent.critic.normalizer(x),
+                               ((x - mean) / std).clamp(-agent.config.state_norm_clip,
+                                                        agent.config.state_norm_clip))
 
 
 def test_config_validation_names_the_field():

@@ -2,8 +2,7 @@
 PyBullet, no mocks.
 
 Every path the planner returns is re-checked here in an independent PyBullet world built another
-way: one body per convex part, straight from the vertices, with PyBullet's default collision
-margins, which read every distance about 2 mm short (a conservative check).
+way (``independent_world.py``), densely along each step.
 """
 
 from __future__ import annotations
@@ -14,8 +13,8 @@ import sys
 import textwrap
 
 import numpy as np
-import pybullet  # noqa: E402
 import pytest
+from independent_world import IndependentWorld
 
 from autoserl.demo import Demonstration
 from autoserl.intervention import AutoIntervention, InterventionConfig
@@ -57,42 +56,6 @@ def plate_scene() -> SceneDescription:
 
 BESIDE = tcp_above_face(-0.006, (-0.031, 0.0))  # prong tips 6 mm below the face, beside the plate
 FAR_SIDE = tcp_above_face(-0.006, (0.031, 0.0))
-
-
-class IndependentWorld:
-    """Minimum distance (m) between the scene's tool at a TCP pose and its fixtures."""
-
-    def __init__(self, scene: SceneDescription):
-        self.client = pybullet.connect(pybullet.DIRECT)
-
-        def body(verts):
-            shape = pybullet.createCollisionShape(pybullet.GEOM_MESH, vertices=verts.tolist(),
-                                                  physicsClientId=self.client)
-            return pybullet.createMultiBody(0, shape, physicsClientId=self.client)
-
-        self.fixtures = [body(v) for f in scene.fixtures for v in f.parts_in_parent()]
-        self.tool = [body(v) for v in scene.tool_parts()]
-
-    def distance(self, pose: np.ndarray) -> float:
-        best = np.inf
-        for t in self.tool:
-            pybullet.resetBasePositionAndOrientation(t, pose[:3].tolist(), pose[3:].tolist(),
-                                                     physicsClientId=self.client)
-            for f in self.fixtures:
-                for pt in pybullet.getClosestPoints(t, f, 0.05, physicsClientId=self.client):
-                    best = min(best, pt[8])
-        return best
-
-    def dense(self, start: np.ndarray, poses: np.ndarray, per_step: int = 8) -> np.ndarray:
-        """Distances at ``per_step`` points along every step of ``start`` → ``poses``."""
-        out, prev = [], start
-        for pose in poses:
-            out += [self.distance(p) for p in slerp_path(prev, pose, per_step)]
-            prev = pose
-        return np.asarray(out)
-
-    def close(self):
-        pybullet.disconnect(physicsClientId=self.client)
 
 
 @pytest.fixture(scope="module")
@@ -379,7 +342,9 @@ def test_planner_none_keeps_the_straight_path(plate):
     assert isinstance(ctl.planner, StraightLinePlanner)
     poses, decisions = drive(ctl, franka_box(0.04), BESIDE, 12)
     move = poses[[i for i, d in enumerate(decisions) if d.kind == "recovery"]][:5]
+    assert len(move) == 5
     np.testing.assert_allclose(move[:, 1:], np.tile(BESIDE[1:], (len(move), 1)), atol=1e-9)
+    assert np.all(np.diff(np.abs(move[:, 0] - FAR_SIDE[0])) < 0)  # straight at rp0, along x
 
 
 # --- determinism ----------------------------------------------------------------------------------

@@ -1,10 +1,10 @@
 """Recovery planning on the simulated insertion tasks (issue: planner, acceptance per task)."""
 
 import pytest
+from independent_world import IndependentWorld
 
 import benchmark
 from autoserl.intervention import InterventionConfig
-from autoserl.planning.collision import CollisionWorld
 from autoserl.pose import translation_distance
 from benchmark.recovery_planning import drive, jam, make_planner
 
@@ -25,13 +25,14 @@ def test_recovery_from_a_jam_plans_a_valid_path_and_the_sim_arrives_at_rp0(task)
         assert result.ok, result.reason
         box = env.unwrapped.safety_box
         assert all(box.contains(p, tol=1e-6) for p in result.poses)
-        # every state after the escape from the face is collision-free in an independent world
-        world = CollisionWorld(benchmark.scene_description(task), margin=0.0)
+        # after the escape from the face the path, densely, keeps off the fixtures, measured in
+        # a world built another way than the planner's (the task's nominal grasp: the real
+        # check is the PhysX drive below)
+        check = IndependentWorld(benchmark.scene_description(task))
         try:
-            escaped = [world.is_valid(p) for p in result.poses]
+            assert check.dense(result.poses[1], result.poses[2:]).min() > 0.0
         finally:
-            world.close()
-        assert all(escaped[1:])
+            check.close()
         infos = drive(env, result.poses, demo.action_scale)
         assert infos[-1]["move"] == "reached"
         assert translation_distance(env.unwrapped.tcp_pose, goal) < TH1

@@ -18,14 +18,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("mani_skill")
-
-import benchmark  # noqa: E402
-from autoserl.intervention import AutoIntervention, InterventionConfig, InterventionWrapper  # noqa: E402
-from autoserl.pose import rotation_distance, translation_distance  # noqa: E402
-from benchmark.demos.record import replay_demo  # noqa: E402
-from benchmark.recovery_planning import make_planner  # noqa: E402
-from benchmark.tasks.contract import render_device_problem  # noqa: E402
+import benchmark
+from autoserl.intervention import AutoIntervention, InterventionConfig, InterventionWrapper
+from autoserl.pose import rotation_distance, translation_distance
+from benchmark.demos.record import replay_demo
+from benchmark.recovery_planning import make_planner
 
 TASKS = ("plug_insertion", "usb_insertion")
 PENETRATION_LIMIT = 0.001  # m: PhysX contact slop is ~0.1 mm; 1 mm would be a hole in the wall
@@ -407,7 +404,6 @@ def test_state_mode_runs_with_no_vulkan_driver_and_image_mode_says_how_to_get_on
     assert "STATE-OK" in out.stdout and "IMAGE-ERROR-OK" in out.stdout
 
 
-@pytest.mark.skipif(render_device_problem() is not None, reason="no Vulkan render device")
 def test_image_mode_gives_two_wrist_images():
     env = benchmark.make_env("plug_insertion", obs_mode="image", seed=0)
     try:

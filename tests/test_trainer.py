@@ -133,9 +133,11 @@ def test_curve_points_are_screened_and_the_last_evaluation_plays_every_episode(t
         (300, 0, 0), (600, 1, 0), (700, 2, 0), (700, 2, 1), (700, 2, 2)]
     assert [int(r["success"]) for r in episodes] == [0] * 5
     assert [int(r["length"]) for r in episodes] == [300] * 5  # each jams to the time limit
-    # the same resets every time: the seeds are the evaluation's, not the run's position
-    assert [int(r["seed"]) for r in episodes[2:]] == [
-        episode_seed(trainer.evaluation_seed(2), ep) for ep in range(3)]
+    # each evaluation plays fresh resets, fixed by its index (so any of them can be replayed,
+    # test_autoserl_eval_replays_an_evaluation_with_either_policy), not by the run's episodes
+    seeds = [int(r["seed"]) for r in episodes]
+    assert len(set(seeds)) == 5
+    assert seeds[2:] == [episode_seed(trainer.evaluation_seed(2), ep) for ep in range(3)]
 
 
 def _train_cmd(run_dir, *extra):

@@ -84,8 +84,8 @@ def record(args: argparse.Namespace) -> int:
             env, teleop, task=config.task, robot=config.robot, recover_points=rp,
             on_step=lambda i, info: print(f"\rstep {i + 1}", end="", flush=True),
             metadata={"config": str(Path(args.robot).resolve()), "sim_arm": bool(args.sim)})
-        print()
     finally:
+        print()  # end the step counter's line, also before an error's
         env.close()
         teleop.disconnect()
     demo.save(out)

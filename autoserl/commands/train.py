@@ -37,6 +37,7 @@ from autoserl.failures import NEAR_AXIS, STALLED_STEPS, WENT_IN
 from autoserl.intervention import InterventionConfig
 from autoserl.learner import SACConfig
 from autoserl.learner.spec import WRIST_CAMERAS
+from autoserl.plots import read_run_config
 from autoserl.trainer import TrainConfig, Trainer
 
 RUN_CONFIG = "run_config.json"
@@ -76,7 +77,7 @@ def _run_config(args: argparse.Namespace) -> dict:
     run_dir = Path(args.run_dir)
     saved = run_dir / RUN_CONFIG
     if args.resume and saved.is_file():
-        config = json.loads(saved.read_text())
+        config = read_run_config(run_dir)
         if args.steps is not None:  # extending a run's budget is allowed ...
             config["train"]["total_steps"] = args.steps
         if args.ray:  # ... and so is moving the learner
@@ -112,8 +113,23 @@ def _run_config(args: argparse.Namespace) -> dict:
         robot["task"] if robot else args.task, args.method, num_demos=args.num_demos,
         train=train, sac=_overrides(args, SACConfig, "sac_"),
         interventions=_overrides(args, InterventionConfig, "iv_"),
-        env_options=json.loads(args.env_options) if args.env_options else {},
+        env_options=_env_options(args.env_options),
         obs_mode=args.obs, planner=args.planner, demo_files=args.demo or [], robot=robot)
+
+
+def _env_options(text: str | None) -> dict:
+    if not text:
+        return {}
+    example = "such as '{\"clutter\": false}'"
+    try:
+        options = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--env-options is not valid JSON ({exc.msg}, column {exc.colno}): "
+                         f"write an object {example}") from None
+    if not isinstance(options, dict):
+        raise ValueError(f"--env-options must be a JSON object of make_env options {example}, "
+                         f"got a {type(options).__name__}")
+    return options
 
 
 def make_run_config(task: str, method: str = "autoserl", *, num_demos: int = 1,
@@ -232,7 +248,7 @@ def _trainer_at_checkpoint(run_dir: Path, **train: Any) -> tuple[Trainer, dict]:
     saved = run_dir / RUN_CONFIG
     if not saved.is_file():
         raise ValueError(f"{saved} not found: pass the run directory `autoserl train` wrote")
-    config = json.loads(saved.read_text())
+    config = read_run_config(run_dir)
     config["train"].update(train)
     trainer = build_trainer(config, run_dir, progress=False)
     if not trainer.resume():

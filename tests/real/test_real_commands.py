@@ -69,3 +69,55 @@ def test_a_robot_run_lets_its_learner_run_free_unless_told_otherwise(cell, tmp_p
     assert not sim["train"]["free_learner"]  # a simulated run keeps its pacing
     with pytest.raises(ValueError, match="free_learner needs a learner beside the env loop"):
         TrainConfig(free_learner=True)
+
+
+def test_a_demonstration_that_ends_without_success_is_one_line_and_saves_nothing(
+        cell, tmp_path, capsys):
+    six_steps_down = demo_file(tmp_path / "old.npz")  # stops short of the socket
+    new = tmp_path / "new.npz"
+    assert main(["record-demo", "--robot", str(cell), "--sim", "--teleop-actions",
+                 str(six_steps_down), "-o", str(new)]) == 1
+    assert capsys.readouterr().err.splitlines() == [
+        "autoserl: DemoAborted: the demonstration ended without success after 20 recorded steps"]
+    assert not new.exists()
+
+
+def test_an_arm_lost_mid_replay_stops_it_and_ends_in_one_line(cell, tmp_path, capsys,
+                                                               monkeypatch):
+    import real.build
+    from real.fakes import ArmFault
+
+    arms, make_sim_drivers = [], real.build.make_sim_drivers
+
+    def drivers_whose_arm_drops_the_link(config):
+        drivers = make_sim_drivers(config)
+        drivers.arm.inject(ArmFault("disconnect", method="move_to", after_calls=3))
+        arms.append(drivers.arm)
+        return drivers
+
+    monkeypatch.setattr(real.build, "make_sim_drivers", drivers_whose_arm_drops_the_link)
+    demo = demo_file(tmp_path / "demo.npz")
+    assert main(["replay-demo", "--robot", str(cell), "--sim", "--yes", "--quiet",
+                 str(demo)]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["autoserl: ConnectionLost: sim arm: connection lost during move_to "
+                   "(injected)"]
+    (arm,) = arms
+    assert arm.stop_times and arm.stop_times[0] >= arm.fault_log[0][0] and not arm.moving
+    assert Demonstration.load(demo).recover_points == (1, 3)  # untouched
+
+
+def test_a_missing_driver_package_is_one_line_with_the_install_command(capsys):
+    import argparse
+
+    from autoserl.cli_base import run
+    from real.interfaces import require_package
+
+    parser = argparse.ArgumentParser(prog="autoserl")
+    parser.set_defaults(func=lambda args: require_package("autoserl_no_such_sdk", "no-such-sdk"))
+    assert run(parser, []) == 1
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("autoserl: MissingDriverPackage: this driver needs the Python "
+                           "package 'no-such-sdk'")
+    assert line.endswith("Install it with: pip install no-such-sdk  (or: pip install "
+                         "'autoserl[robots]')")

@@ -78,7 +78,12 @@ def test_suggest_recover_points_from_progress_without_wrench():
     s = suggest_recover_points(poses)
     assert "no contact" in s.reason
     assert s.rp0 < s.rp1 < len(poses) - 1
-    # rp1 is engaged: 3 mm past the stand-in contact point toward the final pose
+    # by hand: the stand-in contact is the first pose within 13 mm of the final z (-9 mm),
+    # z = 3 mm at step 18; rp0 the last one 10 mm above it, z = 15 mm at step 14
+    assert (s.contact_index, s.rp0) == (18, 14)
+    # rp1 is engaged: 3 mm past the stand-in contact point toward the final pose (step 19 is
+    # 3 mm on paper and a hair less in floating point, so step 20)
+    assert s.rp1 == 20
     assert poses[s.contact_index, 2] - poses[s.rp1, 2] >= 0.003 - 1e-9
     assert poses[s.rp0, 2] - poses[s.contact_index, 2] >= 0.01 - 1e-9
 

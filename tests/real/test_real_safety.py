@@ -17,9 +17,12 @@ HOME = np.concatenate([[0.5, 0.0, 0.25], DOWN])
 unit = st.floats(-1.0, 1.0, allow_nan=False)
 actions = st.lists(st.lists(unit, min_size=6, max_size=6), min_size=1, max_size=40)
 corner = st.sampled_from([-1.0, 1.0])
-# Adversarial: saturated actions held for many steps push into edges and corners.
-adversarial = st.lists(st.tuples(st.lists(corner, min_size=6, max_size=6),
-                                 st.integers(1, 25)), min_size=1, max_size=6)
+saturated = st.lists(corner, min_size=6, max_size=6)
+# Adversarial: saturated actions held for many steps push into edges and corners; the last one
+# is held for at least 20 steps, long enough to reach the faces it pushes at.
+adversarial = st.builds(lambda pushes, last: [*pushes, last],
+                        st.lists(st.tuples(saturated, st.integers(1, 25)), max_size=5),
+                        st.tuples(saturated, st.integers(20, 25)))
 
 
 def _start(offset, rot):
@@ -66,10 +69,9 @@ def test_saturated_actions_into_edges_never_leave_the_box(make_env, start, plan)
     # pushing a face keeps the arm on it (the clip holds, it does not bounce back)
     rel_t, _ = env.box.relative(arm.commands[-1][1])
     a, _ = plan[-1]
-    if plan[-1][1] >= 20:
-        for axis in range(3):
-            edge = env.box.translation_high[axis] if a[axis] > 0 else env.box.translation_low[axis]
-            assert abs(rel_t[axis] - edge) < 1e-6
+    for axis in range(3):
+        edge = env.box.translation_high[axis] if a[axis] > 0 else env.box.translation_low[axis]
+        assert abs(rel_t[axis] - edge) < 1e-6
 
 
 @settings(max_examples=60, deadline=None)

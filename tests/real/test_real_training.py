@@ -24,7 +24,9 @@ from real.interfaces import ConnectionLost, DriverTimeout
 def test_a_fault_mid_training_stops_the_arm_first_and_the_buffers_load(
         make_env, tmp_path, kind, method, error, async_learner):
     kin = KinematicInsertionEnv()
-    env, arm, _ = make_env(real_time=True, safety_box=kin.safety_box, control_hz=20.0,
+    # 10 Hz, the call deadline half the period, 50 ms: at 20 Hz (25 ms) a healthy move_to on a
+    # loaded 2-CPU machine once overran it, and the run stopped before the injected fault.
+    env, arm, _ = make_env(real_time=True, safety_box=kin.safety_box, control_hz=10.0,
                            max_steps=30, arm_config=SimArmConfig(initial_pose=kin.reset_pose),
                            env_kwargs={"gripper": FakeGripper()})
     cfg = TrainConfig(total_steps=500, learning_starts=10, eval_every=0, progress=False,
@@ -32,7 +34,7 @@ def test_a_fault_mid_training_stops_the_arm_first_and_the_buffers_load(
     trainer = Trainer(env, record_demo(kin), tmp_path, interventions=InterventionConfig(),
                       sac=SACConfig(batch_size=32), config=cfg)
     arm.inject(ArmFault(kind, method=method, after_calls=45, duration=0.03 if kind == "timeout"
-                        else 2.0))
+                        else 2.0))  # "timeout": the driver's own, before the deadline
     order = []
     stop, save = arm.stop, trainer.save
     arm.stop = lambda: (order.append("stop"), stop())

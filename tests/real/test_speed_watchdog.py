@@ -31,8 +31,12 @@ def test_a_short_run_times_every_driver_call_of_the_trainer():
 
 
 def test_main_prints_a_row_per_learner_mode(capsys):
-    main(["--steps", "20", "--learner", "sync", "--batch-size", "32", "--no-compile"])
+    main(["--steps", "20", "--learner", "sync", "--batch-size", "32", "--no-compile"])  # its
+    # exit code says whether a call overran its deadline: timing, which a unit test leaves alone
     out = capsys.readouterr().out.splitlines()
     assert out[1].split()[:2] == ["learner", "calls"] and out[2].split()[0] == "sync"
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit) as exit_info:
         main(["--steps", "5"])
+    assert exit_info.value.code == 2
+    assert "--steps must be at least 20 (learning starts at step 10), got 5" in (
+        capsys.readouterr().err)
