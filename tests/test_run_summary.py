@@ -214,13 +214,13 @@ def test_totals_count_runs_trained_with_other_settings_apart(tmp_path):
 
 
 def test_the_l_term_10_page_quotes_the_totals_of_both_settings():
-    # docs/results/lterm10_critics10_updates8: its two runs beside the l_term 50 runs of the same
-    # seeds, counted apart by the setting, as the page's command (run in its folder) prints them
+    # docs/results/lterm10_critics10_updates8: its four runs beside the l_term 50 runs of seeds 50
+    # and 51, counted apart by the setting, as the page's command (run in its folder) prints them
     page_dir = RESULTS.parent / "lterm10_critics10_updates8"
     page = (page_dir / "README.md").read_text()
     command = page.split("`autoserl summary ")[1].split(" --budget\n5000`")[0]
     runs = [page_dir / r for r in command.split()]
-    assert len(runs) == 4 and all((r / "episodes.csv").is_file() for r in runs)
+    assert len(runs) == 6 and all((r / "episodes.csv").is_file() for r in runs)
     block = "\n".join(totals_lines([summarize_run(r, budget=5000) for r in runs]))
     assert f"```\n{block}\n```" in page
-    assert "(interventions.l_term 10): 2 runs (seeds 50, 51)" in block
+    assert "(interventions.l_term 10): 4 runs (seeds 50, 51, 52, 53)" in block
