@@ -154,4 +154,5 @@ def test_the_robot_commands_and_a_ray_training_run_on_the_sim_arm(tmp_path, caps
     assert state["step"] == 120 and replay.size == 120 and state["agent"]["num_updates"] > 0
     assert (run / "robot_config.toml").read_text() == cell.read_text()
     assert main(["eval", str(run), "--episodes", "2"]) == 0
-    assert re.search(r"^[012]/2 successes, mean length", capsys.readouterr().out, re.M)
+    assert re.search(r"^plug_insertion \(autoserl, step 120, deterministic policy\): [012]/2 "
+                     r"successes, mean length", capsys.readouterr().out, re.M)
