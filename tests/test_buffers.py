@@ -241,18 +241,22 @@ _WRITER = textwrap.dedent("""
 def _kill_mid_save(path: Path, env: dict) -> bool:
     """Start the writer, SIGKILL it while its temporary file is being written; whether the kill
     landed there (SIGKILL skips the cleanup, so the temporary file is left behind)."""
+    def temporary_files() -> set[Path]:
+        return set(path.parent.glob(path.name + ".*.tmp"))
+
+    left_before = temporary_files()  # by an earlier attempt's kill
     proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(path)], stdout=subprocess.PIPE,
                             text=True, env=env)
     try:
         assert proc.stdout is not None
         proc.stdout.readline()  # one complete save done
         deadline = time.monotonic() + 60
-        while not list(path.parent.glob(path.name + ".*.tmp")):
+        while not temporary_files() - left_before:
             assert time.monotonic() < deadline, "the writer never started another save"
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-    return bool(list(path.parent.glob(path.name + ".*.tmp")))
+    return bool(temporary_files() - left_before)
 
 
 def test_killed_save_never_leaves_a_broken_file(tmp_path):
