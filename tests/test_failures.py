@@ -114,3 +114,17 @@ def test_the_command_prints_one_table_per_source(capsys):
     assert out[4].startswith("| 6197 | 30 of 50 | 12.5 mm (2.3–29.2) | 0 | 0 | 27 | 0 |")
     assert out[-2].startswith("| 9110 | 10 of 50 | 5.2 mm (0.6–18.1) | 3 | 1 | 6 | 3 |")
     assert out[-1].startswith("| 10000 | 3 of 50 | 5.7 mm (3.5–11.2) | 0 | 0 | 2 | 1 |")
+
+
+@pytest.mark.parametrize("seed", [50, 51])
+def test_the_no_clutter_page_quotes_each_runs_rows_and_its_drawn_replay(seed):
+    # docs/results/noclutter_lterm10_critics10_updates8: one table for both seeds, a seed column
+    # in front, the drawn replay of the step-5,000 resets as the row "5000, drawn"
+    page_dir = RESULTS.parent / "noclutter_lterm10_critics10_updates8"
+    page = (page_dir / "README.md").read_text()
+    run = page_dir / f"usb_seed{seed}_avx2_noclutter_7000"
+    rows = run_failures(run).lines(markdown=True)[4:]
+    (drawn,) = run_failures(run / "replay4_sampled.csv").lines(markdown=True)[4:]
+    assert len(rows) == 7
+    for row in [*rows, drawn.replace("| replay |", "| 5000, drawn |")]:
+        assert f"| {seed} {row}" in page, row

@@ -9,8 +9,8 @@ its one shipped demo.
 ffa2fdf), seed 0, the actions stored with them, ``noise=False, jitter=False`` ("ideal") and the
 defaults of then ("noisy"), for the plug and the tape task.
 
-About a minute and a half on 2 CPUs; the six-task acceptance run is behind ``-m slow`` (about
-15 minutes).
+About a minute and a half on 2 CPUs; the six-task acceptance run is behind ``-m slow`` (5 min
+18 s on 2 CPUs, beside other work).
 """
 
 from __future__ import annotations
@@ -372,6 +372,23 @@ def run_episodes(task: str, episodes: int = 20, seed: int = 100) -> tuple[int, i
     return counts[0], counts[1]
 
 
+# (with interventions, open loop) successes of 20, measured with run_episodes at code 629b35d on
+# the 2-CPU AMD EPYC family 25 (AVX2), 2026-12-23. The bounds allow 2 episodes either way for
+# another CPU's kernels; the ordering is the claim.
+MEASURED_SUCCESSES = {
+    "plug_insertion": (15, 2),
+    "usb_insertion": (15, 0),
+    "tape_hanging": (20, 17),
+    "hanger_hanging": (18, 3),
+    "spoon_hanging": (20, 10),
+    "drawer_opening": (20, 16),
+}
+
+
+def test_every_task_has_measured_successes():
+    assert set(MEASURED_SUCCESSES) == set(benchmark.TASKS)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("task", benchmark.TASKS)
 def test_interventions_solve_the_imperfect_cell_that_open_loop_replay_does_not(task):
@@ -382,5 +399,7 @@ def test_interventions_solve_the_imperfect_cell_that_open_loop_replay_does_not(t
     the demo's own seed: one recovery after another to 4 mm deep, 0 of 4 episodes)."""
     with_interventions, open_loop = run_episodes(task)
     print(f"{task}: interventions {with_interventions}/20, open loop {open_loop}/20")
-    assert with_interventions >= 11
-    assert open_loop <= 19
+    measured_with, measured_open = MEASURED_SUCCESSES[task]
+    assert with_interventions > open_loop
+    assert with_interventions >= measured_with - 2
+    assert open_loop <= measured_open + 2

@@ -213,14 +213,31 @@ def test_totals_count_runs_trained_with_other_settings_apart(tmp_path):
         "50): 1 run")
 
 
+def _page_summary(page_dir: Path) -> tuple[list[Path], str]:
+    """The run directories a results page's ``autoserl summary ... --budget 5000`` command names
+    (run in the page's folder) and the totals block they give."""
+    page = (page_dir / "README.md").read_text()
+    words = page.split("`autoserl summary ")[1].split("`")[0].split()
+    assert words[-2:] == ["--budget", "5000"], words
+    runs = [page_dir / r for r in words[:-2]]
+    assert all((r / "episodes.csv").is_file() for r in runs)
+    block = "\n".join(totals_lines([summarize_run(r, budget=5000) for r in runs]))
+    assert f"```\n{block}\n```" in page
+    return runs, block
+
+
 def test_the_l_term_10_page_quotes_the_totals_of_both_settings():
     # docs/results/lterm10_critics10_updates8: its four runs beside the l_term 50 runs of seeds 50
     # and 51, counted apart by the setting, as the page's command (run in its folder) prints them
-    page_dir = RESULTS.parent / "lterm10_critics10_updates8"
-    page = (page_dir / "README.md").read_text()
-    command = page.split("`autoserl summary ")[1].split(" --budget\n5000`")[0]
-    runs = [page_dir / r for r in command.split()]
-    assert len(runs) == 6 and all((r / "episodes.csv").is_file() for r in runs)
-    block = "\n".join(totals_lines([summarize_run(r, budget=5000) for r in runs]))
-    assert f"```\n{block}\n```" in page
+    runs, block = _page_summary(RESULTS.parent / "lterm10_critics10_updates8")
+    assert len(runs) == 6
     assert "(interventions.l_term 10): 4 runs (seeds 50, 51, 52, 53)" in block
+
+
+def test_the_no_clutter_page_quotes_the_totals_with_and_without_the_hub():
+    # docs/results/noclutter_lterm10_critics10_updates8: its two runs beside the four l_term 10
+    # runs with the hub, counted apart by the env option
+    runs, block = _page_summary(RESULTS.parent / "noclutter_lterm10_critics10_updates8")
+    assert len(runs) == 6
+    assert "env_options.clutter false): 2 runs (seeds 50, 51)" in block
+    assert "env_options.clutter –): 4 runs (seeds 50, 51, 52, 53)" in block
