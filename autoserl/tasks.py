@@ -6,12 +6,15 @@ A provider is a module registered under the ``autoserl.tasks`` entry-point group
 start from several demonstrations, ``make_planner(task, env)`` for the intervention moves, and
 ``make_eval_env(task, **kwargs)`` for an evaluation env whose episodes depend only on their
 reset seeds and the policy (when ``make_env``'s do not).
+``make_env`` should reject an option it does not know with :func:`check_env_options`.
 The simulated benchmark and the kinematic cell register themselves this way, so the library
 never imports them (DESIGN.md: nothing in ``autoserl/`` imports ``benchmark/`` or ``real/``).
 """
 
 from __future__ import annotations
 
+import inspect
+from collections.abc import Callable, Iterable, Mapping
 from functools import lru_cache
 from importlib import import_module
 from importlib.metadata import entry_points
@@ -85,6 +88,27 @@ def record_demos(task: str, n: int, seed: int, obs_mode: str = "state"):
     if obs_mode == "state":
         return list(record(task, n, seed))
     return list(_with_obs_mode(record, task, obs_mode, n, seed))
+
+
+def check_env_options(task: str, factory: Callable[..., Any], options: Mapping[str, Any],
+                      supplied: Iterable[str] = ()) -> None:
+    """Raise a ``ValueError`` naming every key of ``options`` that ``factory`` does not take as a
+    keyword, with the ones it does; ``supplied`` are the parameters ``make_env`` fills itself.
+
+    Providers call this before building the env rather than turning the constructor's
+    ``TypeError`` into bad input: a ``TypeError`` raised inside a working constructor is a bug and
+    must surface as one, not as a complaint about the user's options."""
+    params = inspect.signature(factory).parameters.values()
+    if any(p.kind is p.VAR_KEYWORD for p in params):
+        return
+    valid = sorted(p.name for p in params
+                   if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+                   and p.name not in set(supplied) | {"self"})
+    unknown = sorted(set(options) - set(valid))
+    if unknown:
+        names = ", ".join(repr(name) for name in unknown)
+        raise ValueError(f"make_env({task!r}): unknown option{'s' * (len(unknown) > 1)} {names}; "
+                         f"valid options: {', '.join(valid)}")
 
 
 def _with_obs_mode(fn, task: str, obs_mode: str, *args: Any):

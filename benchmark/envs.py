@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from autoserl.demo import Demonstration
+from autoserl.tasks import check_env_options
 from benchmark.demos import demo_path
 from benchmark.tasks import TASK_CLASSES, task_class
 
@@ -86,10 +87,9 @@ def make_env(task: str, obs_mode: str = "state", seed: int | None = None,
     cls = task_class(task)
     from benchmark.tasks.contract import InsertionEnv
 
-    try:
-        return InsertionEnv(cls, obs_mode=obs_mode, seed=seed, **options)
-    except TypeError as exc:
-        raise ValueError(f"make_env({task!r}): {exc}") from None
+    check_env_options(task, InsertionEnv.__init__, options,
+                      supplied=("task_cls", "obs_mode", "seed"))
+    return InsertionEnv(cls, obs_mode=obs_mode, seed=seed, **options)
 
 
 def make_eval_env(task: str, obs_mode: str = "state", seed: int | None = None,

@@ -38,6 +38,7 @@ from autoserl.pose import (
     apply_action,
     slerp_path,
 )
+from autoserl.tasks import check_env_options
 
 # Gripper pointing down: 180° about the base x axis (xyzw).
 DOWN = np.array([1.0, 0.0, 0.0, 0.0])
@@ -225,10 +226,8 @@ def make_env(task: str = "kinematic_insertion", obs_mode: str = "state", seed: i
         raise ValueError(f"unknown kinematic task {task!r}; this module provides {TASKS}")
     if obs_mode != "state":
         raise ValueError("the kinematic cell has state observations only (obs_mode='state')")
-    try:
-        env = KinematicInsertionEnv(**options)
-    except TypeError as exc:
-        raise ValueError(f"make_env({task!r}): {exc}") from None
+    check_env_options(task, KinematicInsertionEnv.__init__, options)
+    env = KinematicInsertionEnv(**options)
     if seed is not None:
         env.reset(seed=seed)
     return env

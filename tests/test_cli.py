@@ -84,8 +84,8 @@ def test_plot_overlays_several_runs_and_asks_where_to_write_it(tmp_path):
 
 
 @pytest.mark.parametrize("options,message", [
-    ('{"bogus": 1}', "make_env('kinematic_insertion'): KinematicInsertionEnv.__init__() got an "
-                     "unexpected keyword argument 'bogus'"),
+    ('{"bogus": 1}', "make_env('kinematic_insertion'): unknown option 'bogus'; valid options: "
+                     "config, start_offset"),
     ("[1]", "--env-options must be a JSON object of make_env options such as "
             "'{\"clutter\": false}', got a list"),
     ("{bad", "--env-options is not valid JSON (Expecting property name enclosed in double "

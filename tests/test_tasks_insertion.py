@@ -90,6 +90,23 @@ def test_unknown_task_lists_valid_names():
     assert set(TASKS) <= set(benchmark.TASKS)
 
 
+def test_an_unknown_env_option_is_named_with_the_valid_ones():
+    with pytest.raises(ValueError) as err:
+        benchmark.make_env("usb_insertion", clutter=False, clutterr=False, noisy=True)
+    message = str(err.value)
+    assert message.startswith("make_env('usb_insertion'): unknown options 'clutterr', 'noisy'; "
+                              "valid options: clutter, deterministic_resets, image_size, ")
+    # the parameters make_env fills itself are not offered as options
+    assert "task_cls" not in message and "obs_mode" not in message
+
+
+def test_a_bad_episode_length_is_named():
+    for bad in (0, None, 2.5):
+        with pytest.raises(ValueError, match=f"max_episode_steps must be an integer >= 1, got "
+                                             f"{bad!r}"):
+            benchmark.make_env("usb_insertion", max_episode_steps=bad)
+
+
 def test_observation_and_info_contract(env):
     obs, info = env.reset(seed=0)
     state = obs["state"]

@@ -179,8 +179,9 @@ class InsertionEnv(gym.Env):
         obs_mode = {"rgb": "image", "images": "image"}.get(obs_mode, obs_mode)
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
-        if max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
+        steps = max_episode_steps
+        if not isinstance(steps, (int, np.integer)) or isinstance(steps, bool) or steps < 1:
+            raise ValueError(f"max_episode_steps must be an integer >= 1, got {steps!r}")
         self.task_cls = task_cls
         self.task_name = task_cls.task_name
         self.obs_mode = obs_mode
