@@ -116,15 +116,15 @@ def test_the_command_prints_one_table_per_source(capsys):
     assert out[-1].startswith("| 10000 | 3 of 50 | 5.7 mm (3.5–11.2) | 0 | 0 | 2 | 1 |")
 
 
-@pytest.mark.parametrize("seed", [50, 51])
+@pytest.mark.parametrize("seed", [50, 51, 52, 53])
 def test_the_no_clutter_page_quotes_each_runs_rows_and_its_drawn_replay(seed):
-    # docs/results/noclutter_lterm10_critics10_updates8: one table for both seeds, a seed column
+    # docs/results/noclutter_lterm10_critics10_updates8: one table for all seeds, a seed column
     # in front, the drawn replay of the step-5,000 resets as the row "5000, drawn"
     page_dir = RESULTS.parent / "noclutter_lterm10_critics10_updates8"
     page = (page_dir / "README.md").read_text()
     run = page_dir / f"usb_seed{seed}_avx2_noclutter_7000"
     rows = run_failures(run).lines(markdown=True)[4:]
     (drawn,) = run_failures(run / "replay4_sampled.csv").lines(markdown=True)[4:]
-    assert len(rows) == 7
+    assert len(rows) == 7  # one per evaluation, to step 7,000
     for row in [*rows, drawn.replace("| replay |", "| 5000, drawn |")]:
         assert f"| {seed} {row}" in page, row

@@ -235,9 +235,9 @@ def test_the_l_term_10_page_quotes_the_totals_of_both_settings():
 
 
 def test_the_no_clutter_page_quotes_the_totals_with_and_without_the_hub():
-    # docs/results/noclutter_lterm10_critics10_updates8: its two runs beside the four l_term 10
+    # docs/results/noclutter_lterm10_critics10_updates8: its four runs beside the four l_term 10
     # runs with the hub, counted apart by the env option
     runs, block = _page_summary(RESULTS.parent / "noclutter_lterm10_critics10_updates8")
-    assert len(runs) == 6
-    assert "env_options.clutter false): 2 runs (seeds 50, 51)" in block
+    assert len(runs) == 8
+    assert "env_options.clutter false): 4 runs (seeds 50, 51, 52, 53)" in block
     assert "env_options.clutter –): 4 runs (seeds 50, 51, 52, 53)" in block
