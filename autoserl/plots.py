@@ -205,11 +205,18 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path, labels: list[str] | N
     return out
 
 
+def check_budget(budget: int | None) -> None:
+    """Raise a ``ValueError`` for a ``--budget`` that is not a positive number of env steps."""
+    if budget is not None and budget <= 0:
+        raise ValueError(f"budget must be a positive number of env steps, got {budget}")
+
+
 def overlay_figure(run_dirs: list[str | Path], labels: list[str] | None = None,
                    budget: int | None = None):
     """The figure :func:`plot_runs` writes (a matplotlib ``Figure``, two axes)."""
     import matplotlib.pyplot as plt
 
+    check_budget(budget)
     run_dirs = [Path(d) for d in run_dirs]
     labels = list(labels) if labels else [d.name for d in run_dirs]
     if len(labels) != len(run_dirs):

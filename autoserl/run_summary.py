@@ -19,7 +19,13 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from autoserl.plots import flatten_config, read_rows, read_run_config, termination_index
+from autoserl.plots import (
+    check_budget,
+    flatten_config,
+    read_rows,
+    read_run_config,
+    termination_index,
+)
 
 
 @dataclass(frozen=True)
@@ -149,8 +155,7 @@ def summarize_run(run_dir: str | Path, hold: float = 0.9,
     episodes (``--eval-screen``) counts like any other, by its rate."""
     if not 0.0 < hold <= 1.0:
         raise ValueError(f"hold must be a success rate in (0, 1], got {hold}")
-    if budget is not None and budget <= 0:
-        raise ValueError(f"budget must be a positive number of env steps, got {budget}")
+    check_budget(budget)
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise ValueError(f"{run_dir} is not a directory: pass a run directory of `autoserl "

@@ -78,6 +78,10 @@ def test_plot_overlays_several_runs_and_asks_where_to_write_it(tmp_path):
     assert out.returncode == 2 and "name the PNG" in out.stderr
     out = run("autoserl", "plot", *runs, "--label", "seed 50", "-o", str(tmp_path / "o.png"))
     assert out.returncode == 2 and "1 labels for 2 run directories" in out.stderr
+    out = run("autoserl", "plot", *runs, "--budget", "-5", "-o", str(tmp_path / "o.png"))
+    assert out.returncode == 2 and "budget must be a positive number of env steps, got -5" in (
+        out.stderr)
+    assert not (tmp_path / "o.png").exists()
     out = run("autoserl", "plot", *runs, "--budget", "5000", "-o", str(tmp_path / "o.png"))
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "o.png").read_bytes().startswith(b"\x89PNG")
