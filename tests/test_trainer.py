@@ -515,5 +515,23 @@ def test_autoserl_eval_replays_an_evaluation_with_either_policy(tmp_path, capsys
     assert f"2 episodes written to {table}" in out
     assert main(["eval", str(run), "--episodes", "1", "--policy", "deterministic"]) == 0
     assert "deterministic policy): 0/1" in capsys.readouterr().out
+    # the same resets in another cell: every episode starts elsewhere, the run's files stay
+    config_before = (run / "run_config.json").read_text()
+    moved = tmp_path / "eval0_moved.csv"
+    assert main(["eval", str(run), "--episodes", "2", "--index", "0", "--episodes-csv",
+                 str(moved), "--env-options", json.dumps({"start_offset": [0.0, 0.02, 0.0]})]) == 0
+    assert ('sampled policy, env options {"start_offset": [0.0, 0.02, 0.0]}): 0/2'
+            in capsys.readouterr().out)
+    elsewhere = read_csv(moved)
+    assert [r["seed"] for r in elsewhere] == [r["seed"] for r in replayed]
+    from autoserl.commands.train import _trainer_at_checkpoint
+
+    moved_trainer, _ = _trainer_at_checkpoint(run, {"start_offset": [0.0, 0.02, 0.0]})
+    assert np.allclose(moved_trainer.eval_env.unwrapped.start_offset, [0.0, 0.02, 0.0])
+    assert moved_trainer.step == 320
+    assert (run / "run_config.json").read_text() == config_before
+    assert main(["eval", str(run), "--episodes", "1", "--env-options",
+                 json.dumps({"bogus": 1})]) == 2
+    assert "unknown option 'bogus'; valid options: config, start_offset" in capsys.readouterr().err
     assert main(["eval", str(run), "--index", "2"]) == 2
     assert "--index 2: the run has 2 evaluations, so pass 0 to 1" in capsys.readouterr().err

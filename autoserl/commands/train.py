@@ -7,6 +7,7 @@ Examples::
     autoserl train --run-dir runs/plug --resume                               # continue a run
     autoserl eval runs/plug --episodes 50
     autoserl eval runs/plug --index 4 --episodes-csv eval4.csv   # replay evaluation 4, per episode
+    autoserl eval runs/usb-nohub --index 4 --env-options '{"clutter": true}'  # in another cell
 
 On a lab robot (the config of ``real/configs/``, the demo from ``autoserl record-demo``)::
 
@@ -243,13 +244,20 @@ def train(args: argparse.Namespace) -> int:
     return 130 if result.interrupted else 0
 
 
-def _trainer_at_checkpoint(run_dir: Path, **train: Any) -> tuple[Trainer, dict]:
-    """The trainer of a finished or stopped run, loaded from its checkpoint, and its config."""
+def _trainer_at_checkpoint(run_dir: Path, env_options: dict | None = None,
+                           **train: Any) -> tuple[Trainer, dict]:
+    """The trainer of a finished or stopped run, loaded from its checkpoint, and its config.
+    ``env_options`` override the run's own for this load only (its run_config.json keeps them)."""
     saved = run_dir / RUN_CONFIG
     if not saved.is_file():
         raise ValueError(f"{saved} not found: pass the run directory `autoserl train` wrote")
     config = read_run_config(run_dir)
     config["train"].update(train)
+    if env_options:
+        if config.get("robot"):
+            raise ValueError("--env-options: a robot run's cell is the real one; it takes no "
+                             "make_env options")
+        config["env_options"] = {**config["env_options"], **env_options}
     trainer = build_trainer(config, run_dir, progress=False)
     if not trainer.resume():
         raise ValueError(f"{run_dir} holds no checkpoint yet")
@@ -260,7 +268,8 @@ def evaluate_checkpoint(args: argparse.Namespace) -> int:
     train = {"eval_episodes": args.episodes}
     if args.policy is not None:
         train["eval_policy"] = args.policy
-    trainer, config = _trainer_at_checkpoint(Path(args.run_dir), **train)
+    overrides = _env_options(args.env_options)
+    trainer, config = _trainer_at_checkpoint(Path(args.run_dir), overrides, **train)
     done = len(trainer.evaluations)
     if args.index is not None and not 0 <= args.index < done:
         if not done:
@@ -269,8 +278,9 @@ def evaluate_checkpoint(args: argparse.Namespace) -> int:
         raise ValueError(f"--index {args.index}: the run has {done} evaluations, so pass 0 "
                          f"to {done - 1}")
     result = trainer.run_evaluation(index=args.index)
+    cell = (", env options " + json.dumps(overrides, sort_keys=True)) if overrides else ""
     print(f"{config['task']} ({config['method']}, step {trainer.step}, "
-          f"{trainer.config.eval_policy} policy): {result}")
+          f"{trainer.config.eval_policy} policy{cell}): {result}")
     failures = result.describe_failures()
     if failures:
         print("failed episodes:")
@@ -424,6 +434,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also write one row per episode to PATH: reset seed, success, length, "
                         "final progress and lateral offset, the steps it sat still at the end "
                         "(stalled_steps), contact force, clutter, box clipping")
+    e.add_argument("--env-options", metavar="JSON", default=None,
+                   help="make_env options that override the run's own for this evaluation, "
+                        "e.g. '{\"clutter\": true}' to play a policy trained without the hub "
+                        "in the cell with it (the run's files are left as they are)")
     e.set_defaults(func=evaluate_checkpoint)
 
     c = sub.add_parser(
