@@ -315,7 +315,23 @@ class Trainer:
         return path
 
     def resume(self) -> bool:
-        """Load the run directory's checkpoint if there is one; returns whether it did."""
+        """Continue the run: load its checkpoint (:meth:`load`) and drop the log rows written
+        after it, which the run will write again. Returns whether there was a checkpoint."""
+        if not self.load():
+            return False
+        for name in ("episodes.csv", "learner.csv", "interventions.csv"):
+            _truncate_csv(self.run_dir / name, self.step)
+        # an evaluation at the checkpoint's own step may have been played after it was written
+        # (one a signal cut short, replayed on resume): its rows go unless the checkpoint has it
+        for name in ("evaluations.csv", "eval_episodes.csv"):
+            _truncate_csv(self.run_dir / name, self.step,
+                          keep_last_step=self._evaluated_at_this_step())
+        return True
+
+    def load(self) -> bool:
+        """Load the run directory's checkpoint if there is one, leaving the run's logs as they
+        are: to evaluate or inspect a run, even one still training (whose logs are open in its
+        own process). Returns whether there was a checkpoint."""
         path = find_checkpoint(self.run_dir)
         if path is None:
             return False
@@ -333,13 +349,6 @@ class Trainer:
         self._wall_offset = float(state["wall_time"])
         if self.controller is not None:
             self.controller.load_state_dict(state["intervention"])
-        for name in ("episodes.csv", "learner.csv", "interventions.csv"):
-            _truncate_csv(self.run_dir / name, self.step)
-        # an evaluation at the checkpoint's own step may have been played after it was written
-        # (one a signal cut short, replayed on resume): its rows go unless the checkpoint has it
-        for name in ("evaluations.csv", "eval_episodes.csv"):
-            _truncate_csv(self.run_dir / name, self.step,
-                          keep_last_step=self._evaluated_at_this_step())
         return True
 
     # --- the loop ----------------------------------------------------------------------------

@@ -500,9 +500,18 @@ def test_autoserl_eval_replays_an_evaluation_with_either_policy(tmp_path, capsys
     evaluations = read_csv(run / "evaluations.csv")
     assert len(evaluations) == 2  # at the episode end past step 200, and the run's last
     capsys.readouterr()
+    # as if the run were still training: a row logged past its last checkpoint, in a file its
+    # process holds open; evaluating the checkpoint must neither drop the row nor swap the file
+    with open(run / "episodes.csv", "a") as fh:
+        fh.write("999,99,0.0,300,0,0,0,0,0,1,1.0,0\n")
+    logs = {name: ((run / name).read_bytes(), (run / name).stat().st_ino)
+            for name in ("episodes.csv", "learner.csv", "interventions.csv", "evaluations.csv",
+                         "eval_episodes.csv")}
     table = tmp_path / "eval0.csv"
     assert main(["eval", str(run), "--episodes", "2", "--index", "0",
                  "--episodes-csv", str(table)]) == 0
+    assert {name: ((run / name).read_bytes(), (run / name).stat().st_ino)
+            for name in logs} == logs
     out = capsys.readouterr().out
     assert "sampled policy): 0/2 successes" in out
     replayed = read_csv(table)

@@ -259,7 +259,7 @@ def _trainer_at_checkpoint(run_dir: Path, env_options: dict | None = None,
                              "make_env options")
         config["env_options"] = {**config["env_options"], **env_options}
     trainer = build_trainer(config, run_dir, progress=False)
-    if not trainer.resume():
+    if not trainer.load():
         raise ValueError(f"{run_dir} holds no checkpoint yet")
     return trainer, config
 
