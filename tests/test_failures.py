@@ -128,3 +128,41 @@ def test_the_no_clutter_page_quotes_each_runs_rows_and_its_drawn_replay(seed):
     assert len(rows) == 7  # one per evaluation, to step 7,000
     for row in [*rows, drawn.replace("| replay |", "| 5000, drawn |")]:
         assert f"| {seed} {row}" in page, row
+
+
+# docs/results/noclutter_lterm10_critics10_updates8, "The same checkpoints in the other cell":
+# (seed, trained, step, run directory, evaluation index, replay in the other cell)
+_OTHER_CELL = [
+    (50, "without the hub", 5000, "usb_seed50_avx2_noclutter_7000", 4, "replay4_with_hub.csv"),
+    (51, "without the hub", 5000, "usb_seed51_avx2_noclutter_7000", 4, "replay4_with_hub.csv"),
+    (52, "without the hub", 5000, "usb_seed52_avx2_noclutter_7000", 4, "replay4_with_hub.csv"),
+    (53, "without the hub", 5000, "usb_seed53_avx2_noclutter_7000", 4, "replay4_with_hub.csv"),
+    (52, "with the hub", 5000, "../lterm10_critics10_updates8/usb_seed52_avx2_5000", 4,
+     "replay4_without_hub.csv"),
+    (53, "with the hub", 5000, "../lterm10_critics10_updates8/usb_seed53_avx2_5000", 4,
+     "replay4_without_hub.csv"),
+    (50, "with the hub", 12000, "../lterm10_critics10_updates8/usb_seed50_avx2_12000", 11,
+     "replay11_without_hub.csv"),
+    (51, "with the hub", 12000, "../lterm10_critics10_updates8/usb_seed51_avx2_12000", 11,
+     "replay11_without_hub.csv"),
+]
+
+
+@pytest.mark.parametrize("seed, trained, step, run_name, index, replay", _OTHER_CELL)
+def test_the_other_cell_rows_are_counted_from_the_replays(seed, trained, step, run_name, index,
+                                                          replay):
+    page_dir = RESULTS.parent / "noclutter_lterm10_critics10_updates8"
+    page = (page_dir / "README.md").read_text()
+    run = page_dir / run_name
+    own = [r for r in read_rows(run / "eval_episodes.csv") if int(r["evaluation"]) == index]
+    other = read_rows(run / replay)
+    assert int(own[0]["step"]) == step and len(own) == len(other) == 50
+    assert [r["seed"] for r in own] == [r["seed"] for r in other]  # the same resets
+    mine = [int(r["success"]) for r in own]
+    theirs = [int(r["success"]) for r in other]
+    both = sum(a and b for a, b in zip(mine, theirs))
+    cell = "with it" if trained == "without the hub" else "without it"
+    assert (f"| {seed} | {trained} | {step:,} | {sum(mine)}/50 | {sum(theirs)}/50 {cell} | {both} "
+            f"| {sum(mine) - both} | {sum(theirs) - both} |") in page
+    (row,) = run_failures(run / replay).lines(markdown=True)[4:]
+    assert row.replace("| replay |", f"| {seed} | {trained} | {step} |") in page, row
