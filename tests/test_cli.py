@@ -94,6 +94,8 @@ def test_plot_overlays_several_runs_and_asks_where_to_write_it(tmp_path):
             "'{\"clutter\": false}', got a list"),
     ("{bad", "--env-options is not valid JSON (Expecting property name enclosed in double "
              "quotes, column 2)"),
+    ('{"obs_mode": "image"}', "--env-options: obs_mode is not an env option here; pass --obs "
+                              "image to `autoserl train` instead"),
 ])
 def test_train_names_a_bad_env_option_and_writes_no_run(tmp_path, capsys, options, message):
     run_dir = tmp_path / "run"

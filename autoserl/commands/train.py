@@ -130,6 +130,10 @@ def _env_options(text: str | None) -> dict:
     if not isinstance(options, dict):
         raise ValueError(f"--env-options must be a JSON object of make_env options {example}, "
                          f"got a {type(options).__name__}")
+    if "obs_mode" in options:
+        # the run config's obs_mode also decides the demos and the networks
+        raise ValueError("--env-options: obs_mode is not an env option here; pass --obs "
+                         f"{options['obs_mode']} to `autoserl train` instead")
     return options
 
 
