@@ -24,6 +24,7 @@ STATE_FILE = "state.pt"
 DEMO_BUFFER_FILE = "demo_buffer.npz"
 REPLAY_BUFFER_FILE = "replay_buffer.npz"
 CHECKPOINT_FORMAT = 1
+_READ_ATTEMPTS = 5  # a checkpoint swapped in while it is read is read again, this many times
 
 
 def save_checkpoint(run_dir: str | os.PathLike, state: dict[str, Any], demo_buffer: DemoBuffer,
@@ -67,13 +68,41 @@ def find_checkpoint(run_dir: str | os.PathLike) -> Path | None:
 
 def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu"
                     ) -> tuple[dict[str, Any], DemoBuffer, ReplayBuffer]:
-    """Read a checkpoint directory (or a run directory holding one)."""
+    """Read a checkpoint directory (or a run directory holding one).
+
+    The run may still be training: if it swaps in a new checkpoint while this reads its three
+    files, the read starts over, so the state and the buffers always come from one checkpoint."""
     path = Path(path)
-    if not (path / STATE_FILE).is_file():
-        found = find_checkpoint(path)
-        if found is None:
+    for _ in range(_READ_ATTEMPTS):
+        directory = path if (path / STATE_FILE).is_file() else find_checkpoint(path)
+        if directory is None:
             raise ValueError(f"no checkpoint in {path} (expected {path}/checkpoint/{STATE_FILE})")
-        path = found
+        try:
+            identity = directory.stat().st_ino
+        except FileNotFoundError:  # renamed between finding it and reading it
+            continue
+        try:
+            loaded = _read_checkpoint(directory, device)
+        except (OSError, ValueError):
+            if _swapped(directory, identity):
+                continue
+            raise
+        if not _swapped(directory, identity):
+            return loaded
+    raise ValueError(f"{path}: its checkpoint was replaced {_READ_ATTEMPTS} times while it was "
+                     f"being read; try again")
+
+
+def _swapped(directory: Path, identity: int) -> bool:
+    """Whether ``directory`` is no longer the directory (inode) that was being read."""
+    try:
+        return directory.stat().st_ino != identity
+    except FileNotFoundError:
+        return True
+
+
+def _read_checkpoint(path: Path, device: str | torch.device
+                     ) -> tuple[dict[str, Any], DemoBuffer, ReplayBuffer]:
     try:
         state = torch.load(path / STATE_FILE, map_location=device, weights_only=False)
     except Exception as exc:  # torch raises many types for a damaged file

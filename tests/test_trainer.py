@@ -55,6 +55,31 @@ def small_trainer(run_dir, steps, interventions=AUTOSERL, **train):
                    sac=SACConfig(batch_size=32), config=cfg)
 
 
+def test_a_checkpoint_swapped_in_while_it_is_read_is_read_whole(tmp_path, monkeypatch):
+    # `autoserl eval` on a run still training: the run writes its next checkpoint between the
+    # reader's state.pt and its buffers; what the reader returns must be one checkpoint
+    from autoserl import checkpoint
+
+    trainer = small_trainer(tmp_path, 120, learning_starts=10_000)
+    trainer.run()  # its checkpoint: step 120, 120 transitions
+    obs, _ = trainer.base_env.reset(seed=0)
+    read_demo_buffer = checkpoint.DemoBuffer.load
+    swaps = []
+
+    def read_after_the_run_saved_again(path, **kwargs):
+        if not swaps:
+            trainer.replay_buffer.add(obs, np.zeros(6, np.float32), 0.0, obs, False)
+            trainer.step += 1
+            trainer.save()
+            swaps.append(trainer.step)
+        return read_demo_buffer(path, **kwargs)
+
+    monkeypatch.setattr(checkpoint.DemoBuffer, "load", read_after_the_run_saved_again)
+    state, _, replay = checkpoint.load_checkpoint(tmp_path)
+    assert swaps == [121]
+    assert state["step"] == 121 and replay.size == 121  # the new checkpoint whole, not a mix
+
+
 def test_intervention_transitions_go_to_both_buffers(tmp_path):
     # learning_starts beyond the budget: a pure collection run, no updates
     trainer = small_trainer(tmp_path, 700, learning_starts=10_000)
