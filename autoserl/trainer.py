@@ -31,7 +31,7 @@ import time
 from collections import deque
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -85,6 +85,11 @@ class TrainConfig:
         buffer_capacity: transitions each buffer holds.
         seed: seeds the agent, the buffers and every episode's reset.
         log_every: write learner metrics every this many env steps.
+        log_steps: also write ``steps.csv``, one row per env step: who acted (the policy, the
+            window or the recovery), the reward, the TCP position read, and the env's
+            ``contact_force``, ``progress``, ``lateral_offset``, ``clutter_contact`` and
+            ``position_clipped`` where it reports them — where a training episode went, step by
+            step. Off by default (a row per step).
         progress: show a progress bar.
         async_learner: run the learner in a background thread while the env steps (SERL's
             actor/learner split inside one process): the env never waits for an update, which
@@ -124,6 +129,7 @@ class TrainConfig:
     buffer_capacity: int = 100_000
     seed: int = 40
     log_every: int = 100
+    log_steps: bool = False
     progress: bool = True
     async_learner: bool = False
     sync_every: int = 50
@@ -202,6 +208,22 @@ def _truncate_csv(path: Path, last_step: int, keep_last_step: bool = True) -> No
     atomic_write_csv(path, fieldnames, keep)
 
 
+def _step_row(step: int, episode: int, t: int, reward: float, obs: Any, info: dict) -> dict:
+    """One row of ``steps.csv``; an env that reports no such reading leaves its cell empty."""
+    state = obs.get("state", {}) if isinstance(obs, Mapping) else {}
+    pose = state.get("tcp_pose") if isinstance(state, Mapping) else None
+    x, y, z = (round(float(v), 5) for v in pose[:3]) if pose is not None else ("", "", "")
+    row = {"step": step, "episode": episode, "t": t, "reward": float(reward),
+           "actor": {"none": "policy"}.get(info.get("intervention", "none"),
+                                           info.get("intervention")),
+           "x": x, "y": y, "z": z}
+    for key, digits in (("contact_force", 2), ("progress", 5), ("lateral_offset", 5)):
+        row[key] = round(float(info[key]), digits) if key in info else ""
+    for key in ("clutter_contact", "position_clipped"):
+        row[key] = int(bool(info[key])) if key in info else ""
+    return row
+
+
 def _tensorboard(run_dir: Path):
     try:
         from torch.utils.tensorboard import SummaryWriter
@@ -219,6 +241,10 @@ EVAL_FIELDS = ["step", "episode", "successes", "episodes", "success_rate", "mean
 #: one row per episode of every evaluation: the run's step, which evaluation (0 the first, as
 #: ``autoserl eval --index`` counts) and the episode's outcome
 EVAL_EPISODE_FIELDS = ["step", "evaluation", *EPISODE_COLUMNS]
+#: ``steps.csv`` (``TrainConfig.log_steps``): ``t`` counts the episode's steps from 1, ``actor``
+#: is ``policy``, ``window`` or ``recovery``, ``x y z`` the TCP position the policy observed next
+STEP_FIELDS = ["step", "episode", "t", "actor", "reward", "x", "y", "z", "contact_force",
+               "progress", "lateral_offset", "clutter_contact", "position_clipped"]
 INTERVENTION_FIELDS = ["step", "episode", "kind", "start", "steps", "started_by", "ended_by",
                        "demo_start", "demo_end"]
 LEARNER_FIELDS = ["step", "updates", "critic_loss", "actor_loss", "temperature", "entropy",
@@ -319,7 +345,7 @@ class Trainer:
         after it, which the run will write again. Returns whether there was a checkpoint."""
         if not self.load():
             return False
-        for name in ("episodes.csv", "learner.csv", "interventions.csv"):
+        for name in ("episodes.csv", "learner.csv", "interventions.csv", "steps.csv"):
             _truncate_csv(self.run_dir / name, self.step)
         # an evaluation at the checkpoint's own step may have been played after it was written
         # (one a signal cut short, replayed on resume): its rows go unless the checkpoint has it
@@ -420,6 +446,7 @@ class Trainer:
                 self._store(obs, executed, reward, next_obs, terminated, truncated, intervened)
                 ep_return += float(reward)
                 ep_len += 1
+                logs.env_step(self.step, self.episode + 1, ep_len, reward, next_obs, info)
                 if learner is not None:
                     learner.on_transition(obs, executed, reward, next_obs, terminated,
                                           truncated, intervened=intervened)
@@ -554,6 +581,7 @@ class _RunLogs:
         self.learner = CsvLog(run_dir / "learner.csv", LEARNER_FIELDS)
         self.interventions = CsvLog(run_dir / "interventions.csv", INTERVENTION_FIELDS)
         self.eval_episodes = CsvLog(run_dir / "eval_episodes.csv", EVAL_EPISODE_FIELDS)
+        self.steps = CsvLog(run_dir / "steps.csv", STEP_FIELDS) if cfg.log_steps else None
         self.tb = _tensorboard(run_dir)
         self.bar = _progress(cfg, initial_step)
         self.rate = _Rate()
@@ -569,6 +597,11 @@ class _RunLogs:
             _tb_write(self.tb, "learner", row, step)
         if self.bar is not None:
             self.bar.update(1)
+
+    def env_step(self, step: int, episode: int, t: int, reward: float, obs: Any,
+                 info: dict) -> None:
+        if self.steps is not None:
+            self.steps.write(_step_row(step, episode, t, reward, obs, info))
 
     def episode(self, row: dict) -> None:
         self.episodes.write(row)
@@ -594,8 +627,9 @@ class _RunLogs:
     def close(self) -> None:
         self.close_bar()
         for f in (self.episodes, self.evaluations, self.learner, self.interventions,
-                  self.eval_episodes):
-            f.close()
+                  self.eval_episodes, self.steps):
+            if f is not None:
+                f.close()
         if self.tb is not None:
             self.tb.close()
 

@@ -174,12 +174,13 @@ def _train_cmd(run_dir, *extra):
 
 def test_sigkill_then_resume_continues_exactly(tmp_path):
     """A run killed with SIGKILL and resumed ends in exactly the state of an uninterrupted run:
-    same step count, buffers, intervention state, policy weights and episode log."""
+    same step count, buffers, intervention state, policy weights and episode and step logs."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     full, killed = tmp_path / "full", tmp_path / "killed"
-    subprocess.run(_train_cmd(full), check=True, capture_output=True, env=env, timeout=600)
+    subprocess.run(_train_cmd(full, "--log-steps"), check=True, capture_output=True, env=env,
+                   timeout=600)
 
-    proc = subprocess.Popen(_train_cmd(killed), stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen(_train_cmd(killed, "--log-steps"), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, env=env)
     with reaped(proc):
         deadline = time.monotonic() + 300
@@ -217,6 +218,17 @@ def test_sigkill_then_resume_continues_exactly(tmp_path):
     assert strip == again  # no episode lost or logged twice
     assert read_csv(full / "interventions.csv") == read_csv(killed / "interventions.csv")
     assert len(rows) >= 1
+    # the step log: one row per env step, none lost or repeated across the kill, and each
+    # episode's rows say who acted on each of its steps
+    steps = read_csv(killed / "steps.csv")
+    assert steps == read_csv(full / "steps.csv")
+    assert [int(r["step"]) for r in steps] == list(range(1, 421))
+    for episode in strip:
+        mine = [r for r in steps if r["episode"] == episode["episode"]]
+        assert [int(r["t"]) for r in mine] == list(range(1, int(episode["length"]) + 1))
+        assert sum(r["actor"] != "policy" for r in mine) == int(episode["intervention_steps"])
+        assert {r["actor"] for r in mine} <= {"policy", "window", "recovery"}
+    assert float(steps[0]["z"]) > 0.1  # the kinematic cell starts 15 cm above the face
     # each start and resume recorded the machine it ran on, at the step it started from
     starts = [json.loads(line) for line in (killed / "machine.jsonl").read_text().splitlines()]
     assert [e["step"] for e in starts] == [0, step]
