@@ -213,10 +213,9 @@ def _step_row(step: int, episode: int, t: int, reward: float, obs: Any, info: di
     state = obs.get("state", {}) if isinstance(obs, Mapping) else {}
     pose = state.get("tcp_pose") if isinstance(state, Mapping) else None
     x, y, z = (round(float(v), 5) for v in pose[:3]) if pose is not None else ("", "", "")
+    kind = info.get("intervention", "none")
     row = {"step": step, "episode": episode, "t": t, "reward": float(reward),
-           "actor": {"none": "policy"}.get(info.get("intervention", "none"),
-                                           info.get("intervention")),
-           "x": x, "y": y, "z": z}
+           "actor": "policy" if kind == "none" else kind, "x": x, "y": y, "z": z}
     for key, digits in (("contact_force", 2), ("progress", 5), ("lateral_offset", 5)):
         row[key] = round(float(info[key]), digits) if key in info else ""
     for key in ("clutter_contact", "position_clipped"):
@@ -242,7 +241,8 @@ EVAL_FIELDS = ["step", "episode", "successes", "episodes", "success_rate", "mean
 #: ``autoserl eval --index`` counts) and the episode's outcome
 EVAL_EPISODE_FIELDS = ["step", "evaluation", *EPISODE_COLUMNS]
 #: ``steps.csv`` (``TrainConfig.log_steps``): ``t`` counts the episode's steps from 1, ``actor``
-#: is ``policy``, ``window`` or ``recovery``, ``x y z`` the TCP position the policy observed next
+#: is ``policy``, ``window``, ``recovery`` (or the simulated human's ``human``), ``x y z`` the TCP
+#: position the policy observed next
 STEP_FIELDS = ["step", "episode", "t", "actor", "reward", "x", "y", "z", "contact_force",
                "progress", "lateral_offset", "clutter_contact", "position_clipped"]
 INTERVENTION_FIELDS = ["step", "episode", "kind", "start", "steps", "started_by", "ended_by",

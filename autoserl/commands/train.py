@@ -250,8 +250,9 @@ def train(args: argparse.Namespace) -> int:
 
 def _trainer_at_checkpoint(run_dir: Path, env_options: dict | None = None,
                            **train: Any) -> tuple[Trainer, dict]:
-    """The trainer of a finished or stopped run, loaded from its checkpoint, and its config.
-    ``env_options`` override the run's own for this load only (its run_config.json keeps them)."""
+    """The trainer of a run, loaded from its checkpoint, and its config; the run may be
+    finished, stopped or still training, and its files are only read. ``env_options`` override
+    the run's own for this load only."""
     saved = run_dir / RUN_CONFIG
     if not saved.is_file():
         raise ValueError(f"{saved} not found: pass the run directory `autoserl train` wrote")
