@@ -383,6 +383,16 @@ def failures_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def contacts_command(args: argparse.Namespace) -> int:
+    from autoserl.contacts import run_contacts
+
+    reports = [run_contacts(run, until=args.until, bin_steps=args.bin) for run in args.run_dirs]
+    print("\n\n".join("\n".join(r.lines(markdown=args.markdown)) for r in reports))
+    if args.json:
+        Path(args.json).write_text(json.dumps([r.to_dict() for r in reports], indent=2))
+    return 0
+
+
 def compare_command(args: argparse.Namespace) -> int:
     from autoserl.run_compare import compare_runs
 
@@ -527,6 +537,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     fa.add_argument("--markdown", action="store_true", help="print Markdown tables")
     fa.add_argument("--json", metavar="PATH", help="also write the tallies as JSON")
     fa.set_defaults(func=failures_command)
+
+    ct = sub.add_parser(
+        "contacts", help="where a run's training touched the clutter, from its steps.csv",
+        description=("Reads a run directory's steps.csv (written by `autoserl train "
+                     "--log-steps`) and prints, per stretch of --bin env steps and in total, "
+                     "the steps the policy, the window and the recovery took, how many of "
+                     "them ended touching the clutter and whose they were, in how many unbroken "
+                     "bouts, the median lateral offset and contact force while touching, and "
+                     "how many of the episodes that touched it were won. See autoserl.contacts."))
+    ct.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
+                    help="run directories trained with --log-steps")
+    ct.add_argument("--until", type=int, metavar="STEP", default=None,
+                    help="only the steps up to this one (default: all)")
+    ct.add_argument("--bin", type=int, metavar="STEPS", default=1000,
+                    help="env steps per row (default 1000)")
+    ct.add_argument("--markdown", action="store_true", help="print Markdown tables")
+    ct.add_argument("--json", metavar="PATH", help="also write the tallies as JSON")
+    ct.set_defaults(func=contacts_command)
 
     co = sub.add_parser(
         "compare", help="whether a run took the same path as a reference run (reproduction)",
