@@ -30,7 +30,7 @@ LOGS = ("episodes.csv", "interventions.csv", "evaluations.csv", "learner.csv")
 OPTIONAL_LOGS = {"eval_episodes.csv": "evaluation"}
 TIMING_COLUMNS = frozenset({"wall_time", "env_steps_per_s", "updates_per_s"})
 #: settings that end or show a run without changing its path
-PATH_NEUTRAL_SETTINGS = frozenset({"train.total_steps", "train.progress"})
+PATH_NEUTRAL_SETTINGS = frozenset({"train.total_steps", "train.progress", "train.log_steps"})
 
 
 @dataclass(frozen=True)

@@ -144,7 +144,7 @@ class RunSummary:
 #: run_config keys that do not change what a run learns or how it is judged: the seed (runs of
 #: several seeds are what the totals count), how far it was followed, and its logging
 NOT_SETTINGS = frozenset({"train.seed", "train.total_steps", "train.progress", "train.log_every",
-                          "train.checkpoint_every"})
+                          "train.checkpoint_every", "train.log_steps"})
 
 
 def summarize_run(run_dir: str | Path, hold: float = 0.9,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -14,6 +15,8 @@ from autoserl.learner import SACConfig
 from autoserl.plots import read_rows
 from autoserl.trainer import STEP_FIELDS, TrainConfig, Trainer
 from benchmark.kinematic import KinematicInsertionEnv, record_demo
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
 
 # (episode, t, actor, touching, reward, lateral offset m, force N)
 _STEPS = [
@@ -106,3 +109,14 @@ def test_the_command_names_a_run_without_a_step_log(tmp_path, capsys):
     assert "no such run directory" in capsys.readouterr().err
     assert main(["contacts", str(tmp_path), "--bin", "0"]) == 2
     assert "the stretch must be at least 1 env step, got 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("seed", [50, 51])
+def test_the_l_term_10_page_quotes_each_step_logs_rows(seed):
+    # docs/results/lterm10_critics10_updates8, "Seeds 50 and 51 again": one table, a seed column
+    page_dir = RESULTS / "lterm10_critics10_updates8"
+    page = (page_dir / "README.md").read_text()
+    rows = run_contacts(page_dir / f"usb_seed{seed}_avx2_5000_steps").lines(markdown=True)[4:]
+    assert len(rows) == 6  # five stretches of 1,000 steps and the total
+    for row in rows:
+        assert f"| {seed} {row}" in page, row
