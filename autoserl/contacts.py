@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from autoserl.plots import read_rows, read_run_config
+from autoserl.tables import table_lines
 
 STEP_LOG = "steps.csv"
 ACTORS = ("policy", "window", "recovery")
@@ -146,14 +147,8 @@ class RunContacts:
 
     def lines(self, markdown: bool = False) -> list[str]:
         total = ["total", *self.total.cells()[1:]]
-        body = [*(t.cells() for t in self.tallies), total]
-        if markdown:
-            rows = [HEADER, ["---"] * len(HEADER), *body]
-            return [self.title(), "", *("| " + " | ".join(r) + " |" for r in rows)]
-        widths = [max(len(r[i]) for r in (HEADER, *body)) for i in range(len(HEADER))]
-        return [self.title(),
-                *("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
-                  for r in (HEADER, *body))]
+        return table_lines(self.title(), HEADER, [*(t.cells() for t in self.tallies), total],
+                           markdown)
 
     def to_dict(self) -> dict:
         return {"source": self.source, "task": self.task, "seed": self.seed,

@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from autoserl.plots import read_rows, read_run_config
+from autoserl.tables import table_lines
 
 #: a failed episode that ended within this lateral offset (m) of the target's axis ended at
 #: the opening (a USB shell's footprint is 12 × 4.5 mm): a near miss, not a search beside it
@@ -162,15 +163,8 @@ class RunFailures:
         return f"{self.source}{f' ({what})' if what else ''}: failed evaluation episodes"
 
     def lines(self, markdown: bool = False) -> list[str]:
-        head = self.criteria.header()
-        body = [t.cells() for t in self.tallies]
-        if markdown:
-            rows = [head, ["---"] * len(head), *body]
-            return [self.title(), "", *("| " + " | ".join(r) + " |" for r in rows)]
-        widths = [max(len(r[i]) for r in (head, *body)) for i in range(len(head))]
-        return [self.title(),
-                *("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
-                  for r in (head, *body))]
+        return table_lines(self.title(), self.criteria.header(),
+                           [t.cells() for t in self.tallies], markdown)
 
     def to_dict(self) -> dict:
         return {"source": self.source, "task": self.task, "seed": self.seed,

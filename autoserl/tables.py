@@ -1,0 +1,16 @@
+"""Plain-text and Markdown tables for the report commands (``failures``, ``contacts``)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+
+def table_lines(title: str, header: Sequence[str], body: Sequence[Sequence[str]],
+                markdown: bool = False) -> list[str]:
+    """``title`` then the table: a Markdown table, or columns padded to their widest cell."""
+    if markdown:
+        rows = [header, ["---"] * len(header), *body]
+        return [title, "", *("| " + " | ".join(r) + " |" for r in rows)]
+    widths = [max(len(r[i]) for r in (header, *body)) for i in range(len(header))]
+    return [title, *("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
+                     for r in (header, *body))]
