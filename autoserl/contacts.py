@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from autoserl.plots import read_rows, read_run_config
-from autoserl.tables import table_lines
+from autoserl.tables import number_cell, table_lines
 
 STEP_LOG = "steps.csv"
 ACTORS = ("policy", "window", "recovery")
@@ -72,10 +72,6 @@ HEADER = ["steps", "acted: policy / window / recovery", "touching the clutter",
           "contact force, median", "episodes touching (won)"]
 
 
-def _number(cell: str) -> float | None:
-    return float(cell) if cell not in ("", "None", "nan") else None
-
-
 def tally(rows: Sequence[dict[str, str]], won: set[str], first: int, last: int) -> ContactTally:
     """The :class:`ContactTally` of the step rows of one stretch; ``won`` holds the episodes
     (as logged) that ended in success."""
@@ -96,9 +92,9 @@ def tally(rows: Sequence[dict[str, str]], won: set[str], first: int, last: int) 
             bouts += current == 1
             longest = max(longest, current)
             episodes.add(row["episode"])
-            if (v := _number(row["lateral_offset"])) is not None:
+            if (v := number_cell(row["lateral_offset"])) is not None:
                 lateral.append(v)
-            if (v := _number(row["contact_force"])) is not None:
+            if (v := number_cell(row["contact_force"])) is not None:
                 force.append(v)
         else:
             current = 0

@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from autoserl.plots import read_rows, read_run_config
-from autoserl.tables import table_lines
+from autoserl.tables import number_cell, table_lines
 
 #: a failed episode that ended within this lateral offset (m) of the target's axis ended at
 #: the opening (a USB shell's footprint is 12 × 4.5 mm): a near miss, not a search beside it
@@ -96,8 +96,7 @@ class FailureTally:
 
 
 def _number(row: dict[str, str], key: str) -> float | None:
-    cell = row[key]
-    return float(cell) if cell not in ("", "None", "nan") else None
+    return number_cell(row[key])
 
 
 def tally(rows: Sequence[dict[str, str]], step: int | None = None,

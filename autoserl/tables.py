@@ -1,4 +1,5 @@
-"""Plain-text and Markdown tables for the report commands (``failures``, ``contacts``)."""
+"""Plain-text and Markdown tables for the report commands (``failures``, ``contacts``), and the
+reading of their CSV cells."""
 
 from __future__ import annotations
 
@@ -14,3 +15,8 @@ def table_lines(title: str, header: Sequence[str], body: Sequence[Sequence[str]]
     widths = [max(len(r[i]) for r in (header, *body)) for i in range(len(header))]
     return [title, *("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
                      for r in (header, *body))]
+
+
+def number_cell(cell: str) -> float | None:
+    """A numeric CSV cell, or ``None`` where the env reported nothing (empty, ``None``, ``nan``)."""
+    return float(cell) if cell not in ("", "None", "nan") else None
