@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from autoserl.plots import read_rows, read_run_config
-from autoserl.tables import number_cell, table_lines
+from autoserl.tables import number_cell, run_title, table_lines
 
 STEP_LOG = "steps.csv"
 ACTORS = ("policy", "window", "recovery")
@@ -136,10 +136,7 @@ class RunContacts:
     total: ContactTally
 
     def title(self) -> str:
-        what = ", ".join(x for x in (self.task, None if self.seed is None else
-                                     f"seed {self.seed}") if x)
-        return (f"{self.source}{f' ({what})' if what else ''}: training steps touching the "
-                f"clutter")
+        return run_title(self.source, self.task, self.seed, "training steps touching the clutter")
 
     def lines(self, markdown: bool = False) -> list[str]:
         total = ["total", *self.total.cells()[1:]]

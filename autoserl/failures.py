@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from autoserl.plots import read_rows, read_run_config
-from autoserl.tables import number_cell, table_lines
+from autoserl.tables import number_cell, run_title, table_lines
 
 #: a failed episode that ended within this lateral offset (m) of the target's axis ended at
 #: the opening (a USB shell's footprint is 12 × 4.5 mm): a near miss, not a search beside it
@@ -157,9 +157,7 @@ class RunFailures:
     criteria: FailureCriteria = FailureCriteria()
 
     def title(self) -> str:
-        what = ", ".join(x for x in (self.task, None if self.seed is None else
-                                     f"seed {self.seed}") if x)
-        return f"{self.source}{f' ({what})' if what else ''}: failed evaluation episodes"
+        return run_title(self.source, self.task, self.seed, "failed evaluation episodes")
 
     def lines(self, markdown: bool = False) -> list[str]:
         return table_lines(self.title(), self.criteria.header(),

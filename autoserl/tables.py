@@ -6,6 +6,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 
+def run_title(source: str, task: str | None, seed: int | None, what: str) -> str:
+    """``"SOURCE (TASK, seed N): WHAT"``, leaving out what the run's config does not say."""
+    known = ", ".join(x for x in (task, None if seed is None else f"seed {seed}") if x)
+    return f"{source}{f' ({known})' if known else ''}: {what}"
+
+
 def table_lines(title: str, header: Sequence[str], body: Sequence[Sequence[str]],
                 markdown: bool = False) -> list[str]:
     """``title`` then the table: a Markdown table, or columns padded to their widest cell."""
