@@ -189,6 +189,54 @@ def test_stagnation_outside_recover_segment_does_not_recover(demo):
     assert set(kinds(log)) == {"none"}  # stuck at the start, cpoint 0 < rp0: no recovery
 
 
+def _beside_the_end(demo):
+    """A pose 25 mm beside the demo's last pose and 5 mm below it: a part pushed down next to
+    the target, past ``rp1`` and off the demo, with every window point behind it."""
+    pose = demo.tcp_poses[-1].copy()
+    pose[0] += 0.025
+    pose[2] -= 0.005
+    return pose
+
+
+@pytest.mark.parametrize("recover_off_path", [False, True])
+def test_stuck_beside_the_target_recovers_only_with_recover_off_path(demo, recover_off_path):
+    ctl = AutoIntervention(demo, InterventionConfig(recover_off_path=recover_off_path))
+    ctl.reset()
+    ctl.window.start = len(demo) - 1  # the window has reached the demo's end
+    stuck = _beside_the_end(demo)
+    assert ctl.reference.nearest(stuck[:3]) > demo.rp1
+    decisions = [ctl.step(stuck) for _ in range(ctl.config.l_stag + 1)]
+    if not recover_off_path:  # the paper's rule: neither the window nor the recovery acts
+        assert all(d.kind == "none" for d in decisions)
+        assert ctl.recovery is None and ctl.move is None
+        return
+    assert [d.event for d in decisions].index("stagnation") == ctl.config.l_stag
+    assert decisions[-1].kind == "recovery"
+    # the robot follows the commands from there: to rp0, then exactly actions[rp0:rp1]
+    pose = apply_action(stuck, decisions[-1].action, ctl.scale)
+    replayed = []
+    while (decision := ctl.step(pose)).kind == "recovery":
+        if decision.event in ("recovery-replay-start", "recovery-replay"):
+            replayed.append(decision.action)
+        pose = apply_action(pose, decision.action, ctl.scale)
+    assert ctl.recovery is None and ctl.episode.recoveries == 1
+    np.testing.assert_array_equal(np.stack(replayed), demo.actions[demo.rp0:demo.rp1])
+    assert translation_distance(pose, demo.tcp_poses[demo.rp1]) < 0.005
+
+
+@pytest.mark.parametrize("recover_off_path", [False, True])
+def test_still_on_the_demo_past_rp1_never_recovers(demo, recover_off_path):
+    """Engaged or inserted (on the demo past ``rp1``) and still is not stuck, either rule."""
+    ctl = AutoIntervention(demo, InterventionConfig(recover_off_path=recover_off_path))
+    ctl.reset()
+    ctl.window.start = len(demo) - 1
+    near_end = demo.tcp_poses[-1].copy()
+    near_end[0] += 0.5 * ctl.config.th2  # off the axis, but within th2 of the demo
+    for pose in (demo.tcp_poses[-1], near_end):
+        ctl.stagnation.clear()
+        assert all(ctl.step(pose).kind == "none" for _ in range(3 * ctl.config.l_stag))
+
+
 def test_recovery_switch_off(demo):
     cfg = InterventionConfig(recovery=False, window=False)
     _, log, _ = run_episode(demo, lambda t, obs: PUSH_DOWN, config=cfg,

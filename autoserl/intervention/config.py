@@ -20,6 +20,12 @@ class InterventionConfig:
         window: enable the sliding-window intervention (off: the "no sliding window" ablation).
         recovery: enable the safety recovery (off: the "no recovery" ablation).
         termination: enable intervention termination (off: the "no termination" ablation).
+        recover_off_path: also count stagnation past ``rp1`` as stuck when the TCP is farther
+            than ``th2`` from ``cpoint``: the hand-held part is beside the target rather than in
+            it (pushed down next to a port, say), where the paper's rule (``rp0 <= cpoint <=
+            rp1`` only) never recovers and its window's direction check never pulls, since every
+            window point lies behind. Off: the paper's rule. Not in the paper; an option to
+            measure, see docs/results/recover_off_path.
         keep_active: keep the interventions on for good whatever the episodes do (the
             positional-variation experiment, §4.3); termination never fires.
         blocked_translation: a move also ends when its last step moved the TCP less than this (m)
@@ -41,6 +47,7 @@ class InterventionConfig:
     window: bool = True
     recovery: bool = True
     termination: bool = True
+    recover_off_path: bool = False
     keep_active: bool = False
     blocked_translation: float = 0.001
     blocked_rotation: float = 0.01

@@ -4,7 +4,8 @@ Order of precedence at each step (DESIGN.md):
 
 1. nothing once termination has fired;
 2. a recovery in progress continues (move to ``rp0``, then replay ``actions[rp0:rp1]``);
-3. stagnation inside ``[rp0, rp1]`` starts a recovery — even during a window move;
+3. stagnation inside ``[rp0, rp1]`` starts a recovery — even during a window move (with
+   ``recover_off_path``, also stagnation past ``rp1`` farther than ``th2`` from the demo);
 4. a window move in progress continues until within ``th1`` or blocked (that step the policy acts);
 5. otherwise the sliding window may start a move toward ``pipoint``.
 
@@ -110,7 +111,9 @@ class AutoIntervention:
         planned connector from a randomized start to the demo's start, §4.3)."""
         self.reference = Reference(self.demo, prefix)
         self.window = SlidingWindow(self.reference, self.reference.rp1 - self.reference.rp0)
-        self.stagnation = StagnationDetector(self.reference, self.config.l_stag, self.config.th1)
+        cfg = self.config
+        self.stagnation = StagnationDetector(
+            self.reference, cfg.l_stag, cfg.th1, off_path=cfg.th2 if cfg.recover_off_path else None)
         self.move: Move | None = None
         self.recovery: Recovery | None = None
         self.episode = EpisodeStats()
@@ -164,7 +167,8 @@ class AutoIntervention:
         if self.recovery is not None:
             return self._continue_recovery(pose, cpoint, event="recovery")
 
-        if cfg.recovery and self.stagnation.update(cpoint):
+        distance = float(np.linalg.norm(pose[:3] - self.reference.positions[cpoint]))
+        if cfg.recovery and self.stagnation.update(cpoint, distance):
             self.move = None  # a jam stops a window move in progress too
             return self._start_recovery(pose, cpoint)
 
