@@ -34,6 +34,18 @@ def read_run_config(run_dir: str | Path) -> dict:
                          f"at the start of a run) or start a new --run-dir") from None
 
 
+def run_settings(config: dict) -> dict[str, Any]:
+    """A run config's settings under dotted keys (:func:`flatten_config`). An intervention
+    setting added to the library after the run was written reads as its default, which is
+    what that run ran with: runs from before and after the addition still count as one cell."""
+    from autoserl.intervention.config import InterventionConfig  # the package imports gymnasium
+
+    interventions = config.get("interventions")
+    if isinstance(interventions, dict):
+        config = {**config, "interventions": {**InterventionConfig().to_dict(), **interventions}}
+    return flatten_config(config)
+
+
 def flatten_config(config: dict, prefix: str = "") -> dict[str, Any]:
     """A run config's leaves under dotted keys (``interventions.l_term``); an empty section
     (``env_options: {}``) is a leaf of its own."""

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from autoserl.machine import MACHINE_LOG
-from autoserl.plots import flatten_config, read_rows, read_run_config
+from autoserl.plots import read_rows, read_run_config, run_settings
 
 #: the logs compared, in the order a reader wants the first difference: what happened in the
 #: episodes before what the learner logged
@@ -157,7 +157,7 @@ def compare_runs(reference: str | Path, run: str | Path) -> RunComparison:
     limit = min(budgets) + (budgets[0] == budgets[1])
     result = RunComparison(reference=str(ref_dir), run=str(run_dir), limit=limit,
                            reference_machines=_machines(ref_dir), run_machines=_machines(run_dir))
-    ref_flat, run_flat = flatten_config(ref_config), flatten_config(run_config)
+    ref_flat, run_flat = run_settings(ref_config), run_settings(run_config)
     for key in sorted(set(ref_flat) | set(run_flat)):
         if key not in PATH_NEUTRAL_SETTINGS and ref_flat.get(key) != run_flat.get(key):
             result.settings.append((key, ref_flat.get(key), run_flat.get(key)))

@@ -21,9 +21,9 @@ from pathlib import Path
 
 from autoserl.plots import (
     check_budget,
-    flatten_config,
     read_rows,
     read_run_config,
+    run_settings,
     termination_index,
 )
 
@@ -170,7 +170,7 @@ def summarize_run(run_dir: str | Path, hold: float = 0.9,
     summary = RunSummary(
         run_dir=str(run_dir), task=config.get("task", "?"), method=config.get("method", "?"),
         seed=config.get("train", {}).get("seed"), hold=hold, budget=budget, evaluations=evals,
-        settings={key: json.dumps(value) for key, value in flatten_config(config).items()
+        settings={key: json.dumps(value) for key, value in run_settings(config).items()
                   if key not in NOT_SETTINGS},
         last_step=max([int(r["step"]) for r in episodes] + [e.step for e in evals]
                       + [int(r["step"]) for r in read_rows(run_dir / "learner.csv")]))

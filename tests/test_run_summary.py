@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from autoserl.run_compare import compare_runs
 from autoserl.run_summary import group_totals, summarize_run, totals_lines
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results" / "critics10_updates8"
@@ -211,6 +212,30 @@ def test_totals_count_runs_trained_with_other_settings_apart(tmp_path):
     assert split[0].lines()[0].startswith(
         "usb_insertion, autoserl (env_options {}, env_options.clutter –, interventions.l_term "
         "50): 1 run")
+
+
+@pytest.mark.parametrize("recover_off_path", [False, True])
+def test_a_setting_newer_than_a_run_reads_as_its_default(tmp_path, recover_off_path):
+    """Seed 50's run_config.json predates ``interventions.recover_off_path``: it ran with the
+    default, so its copy that records the default counts with it, and one that sets it apart."""
+    import shutil
+
+    old = RESULTS / "usb_seed50_avx2_10346"
+    assert "recover_off_path" not in json.loads((old / "run_config.json").read_text())[
+        "interventions"]
+    new = tmp_path / "usb_seed50_new"
+    shutil.copytree(old, new)
+    config = json.loads((new / "run_config.json").read_text())
+    config["interventions"]["recover_off_path"] = recover_off_path
+    (new / "run_config.json").write_text(json.dumps(config))
+    groups = group_totals([summarize_run(old, budget=5000), summarize_run(new, budget=5000)])
+    if recover_off_path:
+        assert [g.settings for g in groups] == [{"interventions.recover_off_path": "false"},
+                                                {"interventions.recover_off_path": "true"}]
+    else:
+        assert [(g.settings, len(g.runs)) for g in groups] == [({}, 2)]
+    differs = [key for key, _, _ in compare_runs(old, new).settings]
+    assert differs == (["interventions.recover_off_path"] if recover_off_path else [])
 
 
 def _page_summary(page_dir: Path) -> tuple[list[Path], str]:
