@@ -383,14 +383,36 @@ def failures_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def contacts_command(args: argparse.Namespace) -> int:
-    from autoserl.contacts import run_contacts
-
-    reports = [run_contacts(run, until=args.until, bin_steps=args.bin) for run in args.run_dirs]
+def _print_step_log_reports(args: argparse.Namespace, report) -> int:
+    """``autoserl contacts`` / ``reach``: ``report(run, until=, bin_steps=)`` for each run."""
+    reports = [report(run, until=args.until, bin_steps=args.bin) for run in args.run_dirs]
     print("\n\n".join("\n".join(r.lines(markdown=args.markdown)) for r in reports))
     if args.json:
         Path(args.json).write_text(json.dumps([r.to_dict() for r in reports], indent=2))
     return 0
+
+
+def contacts_command(args: argparse.Namespace) -> int:
+    from autoserl.contacts import run_contacts
+
+    return _print_step_log_reports(args, run_contacts)
+
+
+def reach_command(args: argparse.Namespace) -> int:
+    from autoserl.reach import run_reach
+
+    return _print_step_log_reports(args, run_reach)
+
+
+def _add_step_log_report_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
+                        help="run directories trained with --log-steps")
+    parser.add_argument("--until", type=int, metavar="STEP", default=None,
+                        help="only the steps up to this one (default: all)")
+    parser.add_argument("--bin", type=int, metavar="STEPS", default=1000,
+                        help="env steps per row (default 1000)")
+    parser.add_argument("--markdown", action="store_true", help="print Markdown tables")
+    parser.add_argument("--json", metavar="PATH", help="also write the tallies as JSON")
 
 
 def compare_command(args: argparse.Namespace) -> int:
@@ -546,15 +568,21 @@ def register(sub: argparse._SubParsersAction) -> None:
                      "them ended touching the clutter and whose they were, in how many unbroken "
                      "bouts, the median lateral offset and contact force while touching, and "
                      "how many of the episodes that touched it were won. See autoserl.contacts."))
-    ct.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
-                    help="run directories trained with --log-steps")
-    ct.add_argument("--until", type=int, metavar="STEP", default=None,
-                    help="only the steps up to this one (default: all)")
-    ct.add_argument("--bin", type=int, metavar="STEPS", default=1000,
-                    help="env steps per row (default 1000)")
-    ct.add_argument("--markdown", action="store_true", help="print Markdown tables")
-    ct.add_argument("--json", metavar="PATH", help="also write the tallies as JSON")
+    _add_step_log_report_args(ct)
     ct.set_defaults(func=contacts_command)
+
+    re_ = sub.add_parser(
+        "reach", help="policy steps out of the interventions' reach, from a run's steps.csv",
+        description=("Reads an AutoSERL run directory's steps.csv (written by `autoserl train "
+                     "--log-steps`), replays the sliding window's rule at every step the policy "
+                     "took while the interventions were on, and prints, per stretch of --bin env "
+                     "steps and in total, how many strayed past th2, how many of those the "
+                     "window's direction check left alone, how many of those lay past rp1 "
+                     "(where the paper's recovery never starts) and touched the clutter, and the "
+                     "recoveries, with those started past rp1 (only recover_off_path starts "
+                     "them). See autoserl.reach."))
+    _add_step_log_report_args(re_)
+    re_.set_defaults(func=reach_command)
 
     co = sub.add_parser(
         "compare", help="whether a run took the same path as a reference run (reproduction)",
