@@ -114,3 +114,18 @@ def test_resume_names_a_run_config_that_is_not_json(tmp_path, capsys):
                     "(Expecting property name enclosed in double quotes, line 1): the run's "
                     "settings cannot be read; restore the file (`autoserl train` writes it at "
                     "the start of a run) or start a new --run-dir")
+
+
+@pytest.mark.parametrize("program", ["autoserl", "autoserl-bench"])
+def test_every_subcommand_has_a_row_in_the_readme_commands_table(program):
+    import argparse
+
+    from autoserl.cli import build_parser as autoserl_parser
+    from benchmark.cli import build_parser as bench_parser
+
+    parser = {"autoserl": autoserl_parser, "autoserl-bench": bench_parser}[program]()
+    (subparsers,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    table = readme.split("## Commands", 1)[1].split("\n## ", 1)[0]
+    missing = [name for name in subparsers.choices if f"`{program} {name}" not in table]
+    assert not missing, f"README's Commands table has no row for {program} {missing}"
