@@ -108,13 +108,19 @@ def test_the_command_refuses_what_it_cannot_read(tmp_path, capsys):
     assert "has no steps.csv: train with `autoserl train --log-steps`" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("seed", [50, 51])
-def test_the_l_term_10_page_quotes_each_step_logs_reach(seed):
-    # docs/results/lterm10_critics10_updates8, "Why nothing pulled it away": a seed column
-    page_dir = RESULTS / "lterm10_critics10_updates8"
-    page = (page_dir / "README.md").read_text()
-    rows = run_reach(page_dir / f"usb_seed{seed}_avx2_5000_steps",
-                     until=5000).lines(markdown=True)[4:]
+@pytest.mark.parametrize("page, run", [
+    # "Why nothing pulled it away": the paper's rules
+    ("lterm10_critics10_updates8", "usb_seed50_avx2_5000_steps"),
+    ("lterm10_critics10_updates8", "usb_seed51_avx2_5000_steps"),
+    # "What the option did": with recover_off_path
+    ("recover_off_path", "usb_seed50_avx2_5000_offpath"),
+    ("recover_off_path", "usb_seed51_avx2_5000_offpath"),
+])
+def test_the_results_pages_quote_each_step_logs_reach(page, run):
+    page_dir = RESULTS / page
+    text = (page_dir / "README.md").read_text()
+    report = run_reach(page_dir / run, until=5000)
+    rows = report.lines(markdown=True)[4:]
     assert len(rows) == 6  # five stretches of 1,000 steps and the total
     for row in rows:
-        assert f"| {seed} {row}" in page, row
+        assert f"| {report.seed} {row}" in text, row
