@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import statistics
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 from autoserl.plots import read_rows, read_run_config
-from autoserl.tables import number_cell, run_title, table_lines
+from autoserl.tables import StretchReport, number_cell, run_title
 
 STEP_LOG = "steps.csv"
 ACTORS = ("policy", "window", "recovery")
@@ -125,41 +126,36 @@ def read_step_log(run_dir: str | Path) -> list[dict[str, str]]:
     return rows
 
 
+def read_step_log_until(run_dir: str | Path, until: int | None,
+                        bin_steps: int) -> list[dict[str, str]]:
+    """:func:`read_step_log`'s rows to step ``until`` (``None``: all), after checking the
+    arguments of a report in stretches of ``bin_steps``."""
+    if bin_steps < 1:
+        raise ValueError(f"the stretch must be at least 1 env step, got {bin_steps}")
+    if until is not None and until < 1:
+        raise ValueError(f"until must be a positive env step, got {until}")
+    rows = read_step_log(run_dir)
+    return rows if until is None else [r for r in rows if int(r["step"]) <= until]
+
+
 @dataclass
-class RunContacts:
+class RunContacts(StretchReport):
     """The contact tallies of one run: one per stretch of ``bin`` env steps, and the total."""
 
-    source: str
-    task: str | None
-    seed: int | None
     tallies: list[ContactTally]
     total: ContactTally
+    header: ClassVar[Sequence[str]] = HEADER
 
     def title(self) -> str:
         return run_title(self.source, self.task, self.seed, "training steps touching the clutter")
-
-    def lines(self, markdown: bool = False) -> list[str]:
-        total = ["total", *self.total.cells()[1:]]
-        return table_lines(self.title(), HEADER, [*(t.cells() for t in self.tallies), total],
-                           markdown)
-
-    def to_dict(self) -> dict:
-        return {"source": self.source, "task": self.task, "seed": self.seed,
-                "stretches": [asdict(t) for t in self.tallies], "total": asdict(self.total)}
 
 
 def run_contacts(run_dir: str | Path, until: int | None = None,
                  bin_steps: int = 1000) -> RunContacts:
     """Tally a run's ``steps.csv`` to step ``until`` (default: all of it) in stretches of
     ``bin_steps`` env steps."""
-    if bin_steps < 1:
-        raise ValueError(f"the stretch must be at least 1 env step, got {bin_steps}")
-    if until is not None and until < 1:
-        raise ValueError(f"until must be a positive env step, got {until}")
     run_dir = Path(run_dir)
-    rows = read_step_log(run_dir)
-    if until is not None:
-        rows = [r for r in rows if int(r["step"]) <= until]
+    rows = read_step_log_until(run_dir, until, bin_steps)
     won = {r["episode"] for r in rows if float(r["reward"]) > 0}
     last = int(rows[-1]["step"]) if rows else 0
     stretches: dict[int, list[dict[str, str]]] = {}

@@ -22,19 +22,20 @@ a failed plan counts as the window would have judged it.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
 from autoserl import tasks
-from autoserl.contacts import read_step_log
+from autoserl.contacts import read_step_log_until
 from autoserl.demo import Demonstration
 from autoserl.intervention.config import InterventionConfig
 from autoserl.intervention.reference import Reference
 from autoserl.intervention.window import SlidingWindow
 from autoserl.plots import read_rows, read_run_config
-from autoserl.tables import run_title, table_lines
+from autoserl.tables import StretchReport, run_title
 
 HEADER = ["steps", "policy steps, interventions on", "strayed past th2", "window pull discarded",
           "of them past rp1", "of them touching", "recoveries", "started past rp1"]
@@ -61,32 +62,20 @@ class ReachTally:
 
 
 @dataclass
-class RunReach:
+class RunReach(StretchReport):
     """The reach tallies of one run: one per stretch of ``bin`` env steps, and the total."""
 
-    source: str
-    task: str | None
-    seed: int | None
-    #: the last env step with the interventions on (termination's step), ``None``: never off
-    terminated_at: int | None
     tallies: list[ReachTally]
     total: ReachTally
+    #: the last env step with the interventions on (termination's step), ``None``: never off
+    terminated_at: int | None = None
+    header: ClassVar[Sequence[str]] = HEADER
 
     def title(self) -> str:
         off = ("" if self.terminated_at is None
                else f", interventions off after step {self.terminated_at}")
         return run_title(self.source, self.task, self.seed,
                          f"policy steps out of the interventions' reach{off}")
-
-    def lines(self, markdown: bool = False) -> list[str]:
-        total = ["total", *self.total.cells()[1:]]
-        return table_lines(self.title(), HEADER, [*(t.cells() for t in self.tallies), total],
-                           markdown)
-
-    def to_dict(self) -> dict:
-        return {"source": self.source, "task": self.task, "seed": self.seed,
-                "terminated_at": self.terminated_at,
-                "stretches": [asdict(t) for t in self.tallies], "total": asdict(self.total)}
 
 
 def _run_demo(config: dict) -> Demonstration:
@@ -146,18 +135,12 @@ def _tally(steps: Sequence[tuple[int, str]], recoveries: Sequence[tuple[int, boo
 def run_reach(run_dir: str | Path, until: int | None = None, bin_steps: int = 1000) -> RunReach:
     """Tally an AutoSERL run's ``steps.csv`` to step ``until`` (default: all of it) in stretches
     of ``bin_steps`` env steps."""
-    if bin_steps < 1:
-        raise ValueError(f"the stretch must be at least 1 env step, got {bin_steps}")
-    if until is not None and until < 1:
-        raise ValueError(f"until must be a positive env step, got {until}")
     run_dir = Path(run_dir)
-    rows = read_step_log(run_dir)
+    rows = read_step_log_until(run_dir, until, bin_steps)
     config = read_run_config(run_dir)
     if config.get("interventions") is None:
         raise ValueError(f"{run_dir} ran without interventions (method "
                          f"{config.get('method', '?')!r}): pass an AutoSERL run directory")
-    if until is not None:
-        rows = [r for r in rows if int(r["step"]) <= until]
     th2 = InterventionConfig(**config["interventions"]).th2
     reference = Reference(_run_demo(config))
     episodes = read_rows(run_dir / "episodes.csv")
