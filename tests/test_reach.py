@@ -115,6 +115,8 @@ def test_the_command_refuses_what_it_cannot_read(tmp_path, capsys):
     # "What the option did": with recover_off_path
     ("recover_off_path", "usb_seed50_avx2_5000_offpath"),
     ("recover_off_path", "usb_seed51_avx2_5000_offpath"),
+    ("recover_off_path", "usb_seed52_avx2_5000_offpath"),
+    ("recover_off_path", "usb_seed53_avx2_5000_offpath"),
 ])
 def test_the_results_pages_quote_each_step_logs_reach(page, run):
     page_dir = RESULTS / page

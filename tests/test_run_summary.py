@@ -271,6 +271,6 @@ def test_the_no_clutter_page_quotes_the_totals_with_and_without_the_hub():
 def test_the_recover_off_path_page_quotes_the_totals_of_both_rules():
     # docs/results/recover_off_path: the hub runs with the paper's recovery and with the option
     runs, block = _page_summary(RESULTS.parent / "recover_off_path")
-    assert len(runs) == 4
-    assert "interventions.recover_off_path false): 2 runs (seeds 50, 51)" in block
-    assert "interventions.recover_off_path true): 2 runs (seeds 50, 51)" in block
+    assert len(runs) == 8
+    assert "interventions.recover_off_path false): 4 runs (seeds 50, 51, 52, 53)" in block
+    assert "interventions.recover_off_path true): 4 runs (seeds 50, 51, 52, 53)" in block
