@@ -30,7 +30,6 @@ import numpy as np
 
 from autoserl import tasks
 from autoserl.contacts import read_step_log_until
-from autoserl.demo import Demonstration
 from autoserl.intervention.config import InterventionConfig
 from autoserl.intervention.reference import Reference
 from autoserl.intervention.window import SlidingWindow
@@ -76,13 +75,6 @@ class RunReach(StretchReport):
                else f", interventions off after step {self.terminated_at}")
         return run_title(self.source, self.task, self.seed,
                          f"policy steps out of the interventions' reach{off}")
-
-
-def _run_demo(config: dict) -> Demonstration:
-    """The demonstration that drove the run's interventions (the trainer's first)."""
-    if config.get("demo_files"):
-        return Demonstration.load(config["demo_files"][0])
-    return tasks.record_demos(config["task"], config["num_demos"], config["train"]["seed"])[0]
 
 
 def _classify(rows: Sequence[dict[str, str]], reference: Reference, th2: float,
@@ -142,7 +134,7 @@ def run_reach(run_dir: str | Path, until: int | None = None, bin_steps: int = 10
         raise ValueError(f"{run_dir} ran without interventions (method "
                          f"{config.get('method', '?')!r}): pass an AutoSERL run directory")
     th2 = InterventionConfig(**config["interventions"]).th2
-    reference = Reference(_run_demo(config))
+    reference = Reference(tasks.run_demos(config, obs_mode="state")[0])
     episodes = read_rows(run_dir / "episodes.csv")
     terminated_at = next((int(r["step"]) for r in episodes if r["interventions_active"] == "0"),
                          None)

@@ -21,6 +21,8 @@ from importlib.metadata import entry_points
 from types import ModuleType
 from typing import Any
 
+from autoserl.demo import Demonstration
+
 GROUP = "autoserl.tasks"
 
 
@@ -88,6 +90,17 @@ def record_demos(task: str, n: int, seed: int, obs_mode: str = "state"):
     if obs_mode == "state":
         return list(record(task, n, seed))
     return list(_with_obs_mode(record, task, obs_mode, n, seed))
+
+
+def run_demos(config: Mapping[str, Any], obs_mode: str | None = None) -> list[Demonstration]:
+    """The demonstrations a run config (``run_config.json``) trains from: its ``demo_files``,
+    else the task's :func:`record_demos` with the run's ``num_demos`` and seed. The first drove
+    the run's interventions. ``obs_mode`` defaults to the run's; a reader that needs only the
+    poses passes ``"state"`` and renders nothing."""
+    if config.get("demo_files"):
+        return [Demonstration.load(p) for p in config["demo_files"]]
+    return record_demos(config["task"], config["num_demos"], config["train"]["seed"],
+                        obs_mode=obs_mode or config.get("obs_mode", "state"))
 
 
 def check_env_options(task: str, factory: Callable[..., Any], options: Mapping[str, Any],

@@ -136,3 +136,25 @@ def test_truncated_file_is_refused(tmp_path):
     with pytest.raises(ValueError, match="not a readable AutoSERL demonstration"):
         Demonstration.load(cut)
     assert zipfile.is_zipfile(good)
+
+
+def test_a_run_trains_from_its_demo_files_else_from_its_tasks_demos(demo, tmp_path):
+    from autoserl import tasks
+
+    config = {"task": "kinematic_insertion", "num_demos": 1, "obs_mode": "state",
+              "train": {"seed": 3}, "demo_files": []}
+    shipped = tasks.run_demos(config)
+    assert len(shipped) == 1
+    np.testing.assert_array_equal(shipped[0].tcp_poses,
+                                  tasks.load_demo("kinematic_insertion").tcp_poses)
+    recorded = tasks.run_demos({**config, "num_demos": 3})
+    assert len(recorded) == 3
+    np.testing.assert_array_equal(
+        recorded[1].tcp_poses, tasks.record_demos("kinematic_insertion", 3, 3)[1].tcp_poses)
+
+    shifted = Demonstration(tcp_poses=demo.tcp_poses + [0.01, 0, 0, 0, 0, 0, 0],
+                            actions=demo.actions, recover_points=demo.recover_points)
+    files = [str(shifted.save(tmp_path / "a.npz")), str(demo.save(tmp_path / "b.npz"))]
+    loaded = tasks.run_demos({**config, "demo_files": files})
+    np.testing.assert_array_equal(loaded[0].tcp_poses, shifted.tcp_poses)
+    np.testing.assert_array_equal(loaded[1].tcp_poses, demo.tcp_poses)

@@ -206,14 +206,9 @@ def build_trainer(config: dict, run_dir: Path, progress: bool = True,
     robot = config.get("robot")
     if robot:
         # One robot: it collects and evaluates; moves take straight slerp paths (no scene).
-        demos = [Demonstration.load(p) for p in config["demo_files"]]
-        return Trainer(_robot_env(robot), demos, run_dir, interventions=interventions, sac=sac,
-                       config=train)
-    if config["demo_files"]:
-        demos = [Demonstration.load(p) for p in config["demo_files"]]
-    else:
-        demos = tasks.record_demos(task, config["num_demos"], config["train"]["seed"],
-                                   obs_mode=config["obs_mode"])
+        return Trainer(_robot_env(robot), tasks.run_demos(config), run_dir,
+                       interventions=interventions, sac=sac, config=train)
+    demos = tasks.run_demos(config)
     env_kwargs = {"obs_mode": config["obs_mode"], **config["env_options"]}
     env = tasks.make_env(task, **env_kwargs)
     eval_env = tasks.make_eval_env(task, **env_kwargs)
