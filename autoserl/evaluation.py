@@ -31,7 +31,7 @@ _EPISODE_FIELDS = {
     "final_progress": "final_progress", "lateral_offset": "lateral_offset",
     "stalled_steps": "stalled_steps", "contact_force": "contact_force",
     "clutter_contacts": "clutter_contacts", "box_clipped": "box_clipped",
-    "action_saturation": "action_saturation",
+    "action_saturation": "action_saturation", "max_penetration": "max_penetration",
 }
 
 #: the columns of :meth:`EvalResult.episode_rows` (and of ``eval_episodes.csv``)
@@ -83,6 +83,10 @@ class EvalResult:
     #: per episode, the share of action components at ``|a| >= SATURATED``: an actor that
     #: climbs its critic's extrapolation ends at the squashing bounds
     action_saturation: list[float] = field(default_factory=list)
+    #: per episode, the deepest ``info["penetration"]`` (m) at the end of any of its steps (NaN
+    #: for an env without it): a contact solver that lets a part sink centimetres into a
+    #: fixture can wedge it there for good, which no policy can get out of
+    max_penetration: list[float] = field(default_factory=list)
     #: per episode: its reset seed, whether it succeeded, the task's ``info["lateral_offset"]``
     #: (m) and ``info["contact_force"]`` (N) at its end (NaN for an env without them), and its
     #: :func:`stalled_steps`
@@ -128,7 +132,7 @@ class EvalResult:
             row: dict[str, Any] = {"episode": episode}
             row.update((column, values[episode]) for column, values in columns.items())
             row["success"] = int(row["success"])
-            for key in ("final_progress", "lateral_offset", "contact_force"):
+            for key in ("final_progress", "lateral_offset", "contact_force", "max_penetration"):
                 row[key] = rounded(row[key], 6)
             for key in ("box_clipped", "action_saturation"):
                 row[key] = round(row[key], 4)
@@ -216,6 +220,7 @@ def evaluate(
         obs, _ = env.reset(seed=reset_seed)
         total, steps, clipped, saturated, info = 0.0, 0, 0, 0.0, {}
         progress_per_step: list[float] = []
+        penetration = float("nan")
         while True:
             action = policy(obs)
             magnitudes = np.abs(np.asarray(action, dtype=np.float64))
@@ -225,6 +230,8 @@ def evaluate(
             clipped += int(bool(info.get("position_clipped", False)))
             saturated += float(np.mean(magnitudes >= SATURATED)) if magnitudes.size else 0.0
             progress_per_step.append(float(info.get("progress", float("nan"))))
+            if "penetration" in info:
+                penetration = np.fmax(penetration, float(info["penetration"]))
             if terminated or truncated:
                 break
         success = bool(info.get("success"))
@@ -240,6 +247,7 @@ def evaluate(
         result.final_progress.append(float(info.get("progress", float("nan"))))
         result.box_clipped.append(clipped / steps)
         result.action_saturation.append(saturated / steps)
+        result.max_penetration.append(float(penetration))
         if progress is not None:
             progress(ep + 1, result.successes)
         if screen is not None and ep + 1 == screen and result.successes < screen:

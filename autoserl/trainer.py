@@ -87,9 +87,9 @@ class TrainConfig:
         log_every: write learner metrics every this many env steps.
         log_steps: also write ``steps.csv``, one row per env step: who acted (the policy, the
             window or the recovery), the reward, the TCP position read, and the env's
-            ``contact_force``, ``progress``, ``lateral_offset``, ``clutter_contact`` and
-            ``position_clipped`` where it reports them — where a training episode went, step by
-            step. Off by default (a row per step).
+            ``contact_force``, ``progress``, ``lateral_offset``, ``clutter_contact``,
+            ``position_clipped`` and ``penetration`` where it reports them — where a training
+            episode went, step by step. Off by default (a row per step).
         progress: show a progress bar.
         async_learner: run the learner in a background thread while the env steps (SERL's
             actor/learner split inside one process): the env never waits for an update, which
@@ -216,7 +216,8 @@ def _step_row(step: int, episode: int, t: int, reward: float, obs: Any, info: di
     kind = info.get("intervention", "none")
     row = {"step": step, "episode": episode, "t": t, "reward": float(reward),
            "actor": "policy" if kind == "none" else kind, "x": x, "y": y, "z": z}
-    for key, digits in (("contact_force", 2), ("progress", 5), ("lateral_offset", 5)):
+    for key, digits in (("contact_force", 2), ("progress", 5), ("lateral_offset", 5),
+                        ("penetration", 5)):
         row[key] = round(float(info[key]), digits) if key in info else ""
     for key in ("clutter_contact", "position_clipped"):
         row[key] = int(bool(info[key])) if key in info else ""
@@ -244,7 +245,7 @@ EVAL_EPISODE_FIELDS = ["step", "evaluation", *EPISODE_COLUMNS]
 #: is ``policy``, ``window``, ``recovery`` (or the simulated human's ``human``), ``x y z`` the TCP
 #: position the policy observed next
 STEP_FIELDS = ["step", "episode", "t", "actor", "reward", "x", "y", "z", "contact_force",
-               "progress", "lateral_offset", "clutter_contact", "position_clipped"]
+               "progress", "lateral_offset", "clutter_contact", "position_clipped", "penetration"]
 INTERVENTION_FIELDS = ["step", "episode", "kind", "start", "steps", "started_by", "ended_by",
                        "demo_start", "demo_end"]
 LEARNER_FIELDS = ["step", "updates", "critic_loss", "actor_loss", "temperature", "entropy",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from autoserl.atomic import atomic_write_csv
@@ -120,3 +121,12 @@ def test_the_l_term_10_page_quotes_each_step_logs_rows(seed):
     assert len(rows) == 6  # five stretches of 1,000 steps and the total
     for row in rows:
         assert f"| {seed} {row}" in page, row
+
+
+def test_a_step_row_carries_the_envs_penetration_and_leaves_it_empty_without_it():
+    from autoserl.trainer import _step_row
+
+    obs = {"state": {"tcp_pose": np.array([0.5, 0.0, 0.147, 1.0, 0.0, 0.0, 0.0])}}
+    row = _step_row(7, 1, 7, 0.0, obs, {"penetration": 0.011741, "contact_force": 3.0})
+    assert set(row) == set(STEP_FIELDS) and row["penetration"] == 0.01174
+    assert _step_row(7, 1, 7, 0.0, obs, {})["penetration"] == ""

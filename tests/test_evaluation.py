@@ -105,16 +105,17 @@ def test_each_column_of_an_episode_row_reads_its_own_per_episode_list():
         successes=1, episodes=2, seeds=[11, 12], success=[True, False], lengths=[40, 300],
         returns=[1.0, 0.0], final_progress=[0.0123, -0.0456], lateral_offset=[0.0007, 0.0189],
         stalled_steps=[3, 250], contact_force=[4.5, 169.25], clutter_contacts=[0, 17],
-        box_clipped=[0.125, 0.875], action_saturation=[0.0625, 0.3125])
+        box_clipped=[0.125, 0.875], action_saturation=[0.0625, 0.3125],
+        max_penetration=[0.00002, 0.01174])
     assert result.episode_rows() == [
         {"episode": 0, "seed": 11, "success": 1, "length": 40, "return": 1.0,
          "final_progress": 0.0123, "lateral_offset": 0.0007, "stalled_steps": 3,
          "contact_force": 4.5, "clutter_contacts": 0, "box_clipped": 0.125,
-         "action_saturation": 0.0625},
+         "action_saturation": 0.0625, "max_penetration": 0.00002},
         {"episode": 1, "seed": 12, "success": 0, "length": 300, "return": 0.0,
          "final_progress": -0.0456, "lateral_offset": 0.0189, "stalled_steps": 250,
          "contact_force": 169.25, "clutter_contacts": 17, "box_clipped": 0.875,
-         "action_saturation": 0.3125},
+         "action_saturation": 0.3125, "max_penetration": 0.01174},
     ]
     # an episode missing from one list is an error, not a row quietly dropped
     result.contact_force.pop()
@@ -153,3 +154,34 @@ def test_a_policy_pressing_into_the_safety_box_is_seen_as_saturated_and_clipped(
                            f"of it for the last {pushed.stalled_steps[0]} steps, lateral offset ")
     assert line.endswith("contact force 0.0 N, clutter touched on 0 steps, box clipped "
                          f"{pushed.box_clipped[0]:.0%} of steps")
+
+
+class DepthEnv(gym.Env):
+    """Three-step failed episodes whose ``info["penetration"]`` (m) reads ``depths``."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, shape=(1,))
+    action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,))
+
+    def __init__(self, depths):
+        self.depths = depths
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        info = {"success": False, "penetration": self.depths[self.t - 1]}
+        return np.zeros(1, np.float32), 0.0, False, self.t == len(self.depths), info
+
+
+def test_an_episode_row_keeps_the_deepest_penetration_of_any_step():
+    # a phantom contact that comes and goes mid-episode is still seen at the episode's end
+    result = evaluate(zero_policy, DepthEnv([0.0001, 0.0117, 0.0002]), episodes=2, seed=0)
+    assert result.max_penetration == [0.0117, 0.0117]
+    assert [row["max_penetration"] for row in result.episode_rows()] == [0.0117, 0.0117]
+    # an env that reports none leaves the cell empty
+    coin = evaluate(zero_policy, CoinEnv(p=0.5), episodes=2, seed=0)
+    assert np.isnan(coin.max_penetration).all()
+    assert [row["max_penetration"] for row in coin.episode_rows()] == [None, None]

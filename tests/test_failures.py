@@ -24,7 +24,7 @@ def _result(offsets, success, stalled, clutter, forces, progress=None) -> EvalRe
         lengths=[40 if s else 300 for s in success], returns=[float(s) for s in success],
         final_progress=progress or [0.0] * n, lateral_offset=offsets, stalled_steps=stalled,
         contact_force=forces, clutter_contacts=clutter, box_clipped=[0.0] * n,
-        action_saturation=[0.0] * n)
+        action_saturation=[0.0] * n, max_penetration=[0.0] * n)
 
 
 def test_a_replay_table_is_tallied_over_its_failed_episodes_only(tmp_path):
@@ -67,8 +67,10 @@ def test_a_run_is_tallied_per_evaluation_and_agrees_with_its_evaluations_log():
     assert [t.step for t in report.tallies] == [6018, 7004, 8012, 9000, 10000]
     for t in report.tallies:
         assert (t.episodes, t.failed) == (50, 50 - evaluations[t.step])
-    # the trainer's own columns lead every row of the table read
-    assert list(read_rows(run / "eval_episodes.csv")[0]) == EVAL_EPISODE_FIELDS
+    # the trainer's own columns lead every row of the table read (this run was written before
+    # the trainer added max_penetration, its last column)
+    assert EVAL_EPISODE_FIELDS[-1] == "max_penetration"
+    assert list(read_rows(run / "eval_episodes.csv")[0]) == EVAL_EPISODE_FIELDS[:-1]
 
 
 @pytest.mark.parametrize("source, first, last", [

@@ -465,7 +465,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--episodes-csv", metavar="PATH", default=None,
                    help="also write one row per episode to PATH: reset seed, success, length, "
                         "final progress and lateral offset, the steps it sat still at the end "
-                        "(stalled_steps), contact force, clutter, box clipping")
+                        "(stalled_steps), contact force, clutter, box clipping, the deepest "
+                        "penetration into the fixture (max_penetration)")
     e.add_argument("--env-options", metavar="JSON", default=None,
                    help="make_env options that override the run's own for this evaluation, "
                         "e.g. '{\"clutter\": true}' to play a policy trained without the hub "
