@@ -36,7 +36,7 @@ def make_env(task: str, obs_mode: str = "state", seed: int | None = None,
     ``options`` go to :class:`benchmark.tasks.contract.InsertionEnv` (``imperfections``,
     ``noise``, ``jitter``, ``positional_variation``, ``position_range``, ``max_episode_steps``,
     ``image_size``, ``render_backend``, ``render_mode``, ``planner``, ``reference_start``,
-    ``deterministic_resets``, ``clutter``).
+    ``deterministic_resets``, ``clutter``, ``enable_pcm``).
 
     ``clutter`` (default ``True``): the fixtures around the target — the outlet box's rim and
     neighbouring outlets, the USB hub's walls and neighbouring ports, the hook rack's other

@@ -95,7 +95,8 @@ def test_an_unknown_env_option_is_named_with_the_valid_ones():
         benchmark.make_env("usb_insertion", clutter=False, clutterr=False, noisy=True)
     message = str(err.value)
     assert message.startswith("make_env('usb_insertion'): unknown options 'clutterr', 'noisy'; "
-                              "valid options: clutter, deterministic_resets, image_size, ")
+                              "valid options: clutter, deterministic_resets, enable_pcm, "
+                              "image_size, ")
     # the parameters make_env fills itself are not offered as options
     assert "task_cls" not in message and "obs_mode" not in message
 
@@ -291,6 +292,38 @@ def test_an_object_pressed_into_the_clutter_does_not_throw_the_arm():
             assert np.all(rel_t >= box.translation_low - 0.01)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("enable_pcm", [True, False])
+def test_a_phantom_contact_locks_the_usb_plug_only_with_persistent_contact_manifolds(enable_pcm):
+    """An evaluation episode of a USB policy (hub on; its reset seed and first 192 actions)
+    that leaves the shell's tip resting across the opening's edge, 4 mm off the axis. With
+    PhysX's persistent contact manifolds a phantom contact 11.7 mm deep appears there (the
+    shell is in 0.2 mm), its push balanced by another contact's, and it holds the plug for
+    good: pulled straight up at full action for three steps it moves 0.01 mm. Without them the
+    deepest penetration is 0.06 mm and the same pull lifts it 2 cm: the task's default."""
+    from benchmark.tasks import task_class
+
+    assert task_class("usb_insertion").enable_pcm is False
+    data = np.load(Path(__file__).parent / "data" / "usb_phantom_lock_actions.npz")
+    env = benchmark.make_eval_env("usb_insertion", enable_pcm=enable_pcm)
+    try:
+        env.reset(seed=int(data["reset_seed"]))
+        deepest = 0.0
+        for action in data["actions"]:
+            *_, info = env.step(action)
+            deepest = max(deepest, info["penetration"])
+        task = env.unwrapped.task
+        before = task.tcp_pose()[2]
+        for _ in range(3):
+            env.step(np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0], np.float32))
+        lifted = task.tcp_pose()[2] - before
+    finally:
+        env.close()
+    if enable_pcm:
+        assert deepest > 0.01 and lifted < 0.001
+    else:
+        assert deepest < 0.001 and lifted > 0.015
 
 
 def test_fully_inserted_object_overlaps_no_convex_part(task):

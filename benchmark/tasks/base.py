@@ -145,11 +145,17 @@ class HoldingTask(BaseEnv):
     # fastest commanded motion (1 cm per 0.1 s step), so a millimetre's penetration still
     # clears within two substeps.
     max_depenetration_velocity: ClassVar[float] = 0.2
+    # PhysX's persistent contact manifolds (PCM) for convex pairs; a task or an env option
+    # (``InsertionEnv(enable_pcm=...)``) may turn them off where they make phantom contacts.
+    enable_pcm: ClassVar[bool] = True
     held_color: ClassVar[tuple[float, float, float, float]] = (0.15, 0.15, 0.15, 1.0)
 
-    def __init__(self, *args, camera_size: int | None = None, clutter: bool = True, **kwargs):
+    def __init__(self, *args, camera_size: int | None = None, clutter: bool = True,
+                 enable_pcm: bool | None = None, **kwargs):
         if camera_size is not None:
             self.camera_size = int(camera_size)
+        if enable_pcm is not None:  # read by _default_sim_config while the scene is built
+            self.enable_pcm = bool(enable_pcm)
         self.clutter = bool(clutter)  # build the clutter around the target (_load_clutter)
         self._clutter_entities: set = set()
         self._clutter_contact = False
@@ -238,7 +244,7 @@ class HoldingTask(BaseEnv):
         return SimConfig(
             sim_freq=self.sim_freq, control_freq=self.control_freq,
             scene_config=SceneConfig(contact_offset=0.002, solver_position_iterations=15,
-                                     solver_velocity_iterations=1))
+                                     solver_velocity_iterations=1, enable_pcm=self.enable_pcm))
 
     @property
     def _default_sensor_configs(self):

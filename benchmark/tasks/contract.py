@@ -152,6 +152,8 @@ class InsertionEnv(gym.Env):
         clutter: build the clutter around the target (the task's docstring says what; on by
             default); ``False`` gives exactly the scene without it. Either way ``info`` reports
             ``clutter_contact`` and ``clutter_contacts``.
+        enable_pcm: PhysX's persistent contact manifolds for convex pairs (default: the task's
+            ``enable_pcm``). ``info["penetration"]`` reports the deepest interpenetration.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -175,6 +177,7 @@ class InsertionEnv(gym.Env):
         render_mode: str | None = None,
         deterministic_resets: bool = False,
         clutter: bool = True,
+        enable_pcm: bool | None = None,
     ):
         obs_mode = {"rgb": "image", "images": "image"}.get(obs_mode, obs_mode)
         if obs_mode not in OBS_MODES:
@@ -210,6 +213,7 @@ class InsertionEnv(gym.Env):
         self.task = task_cls(
             obs_mode="rgb" if obs_mode == "image" else "none",
             render_backend=backend, camera_size=image_size, clutter=clutter,
+            enable_pcm=enable_pcm,
             render_mode="rgb_array" if render_mode == "rgb_array" else None)
         self.clutter = bool(clutter)
 

@@ -71,7 +71,6 @@ class UR5Task(HoldingTask):
     wrist_camera_eye: ClassVar[tuple[float, float, float]] = (0.08, -0.03, 0.10)
     wrist_camera_target: ClassVar[tuple[float, float, float]] = (0.0, 0.04, 0.26)
     wrist_camera_up: ClassVar[tuple[float, float, float]] = (0.0, 1.0, 0.0)
-    enable_pcm: ClassVar[bool] = True
     solver_position_iterations: ClassVar[int] = 8
     fixture_friction: ClassVar[float] = 0.4
     held_friction: ClassVar[float] = 0.4
@@ -175,7 +174,6 @@ class UR5Task(HoldingTask):
     @property
     def _default_sim_config(self):
         config = super()._default_sim_config
-        config.scene_config.enable_pcm = self.enable_pcm
         config.scene_config.solver_position_iterations = self.solver_position_iterations
         return config
 

@@ -38,6 +38,10 @@ class UsbInsertionTask(InsertionTask):
     from it at the closest; a stray of 2.3 cm along ±y or 2.7 cm along ±x touches it.
     ``info["clutter_contact"]`` / ``info["clutter_contacts"]`` count touching it.
 
+    **Physics:** PhysX's persistent contact manifolds are off for this task (``enable_pcm``; the
+    env option ``enable_pcm=True`` turns them back on): with them a phantom contact could lock the
+    plug on the opening's edge.
+
     **Success Conditions:**
     - the shell is fully inserted: its end at least 11 mm deep (of 12 mm: within
       ``seat_tolerance`` = 1 mm of the body resting on the port's face) and within 1 mm of the
@@ -46,3 +50,9 @@ class UsbInsertionTask(InsertionTask):
 
     task_name = "usb_insertion"
     grasp_height = 0.015
+    # PhysX's persistent contact manifolds made a phantom contact 10-16 mm deep when the shell's
+    # tip rested across the opening's edge (in 0.2 mm, a few mm off the axis), its push balanced
+    # by another contact's: the plug stayed there for good, a 2 cm pull moving it 0.01 mm. It
+    # came in 12 of one policy's 50 evaluation episodes, none without them; the demo replays
+    # either way (tests/test_tasks_insertion.py, docs/results/phantom_contacts/).
+    enable_pcm = False
