@@ -172,3 +172,27 @@ def test_the_other_cell_rows_are_counted_from_the_replays(seed, trained, step, r
             f"| {sum(mine) - both} | {sum(theirs) - both} |") in page
     (row,) = run_failures(run / replay).lines(markdown=True)[4:]
     assert row.replace("| replay |", f"| {seed} | {trained} | {step} |") in page, row
+
+
+@pytest.mark.parametrize("seed, pcm, quoted", [
+    (52, "on", "| seed 52, step 5,000 | on (as trained) | 22/50 (the run's own evaluation: 22/50) "
+               "| 12 (7.9–15.9 mm) | 7 | 15.90 mm |"),
+    (52, "off", "| seed 52, step 5,000 | off | 24/50 | 0 | – | 0.30 mm |"),
+    (53, "on", "| seed 53, step 5,000 | on (as trained) | 9/50 (the run's own: 9/50) "
+               "| 7 (2.2–10.6 mm) | 6 | 10.61 mm |"),
+    (53, "off", "| seed 53, step 5,000 | off | 7/50 | 0 | – | 0.36 mm |"),
+])
+def test_the_phantom_contacts_page_quotes_its_replay_tables(seed, pcm, quoted):
+    page = Path(__file__).resolve().parents[1] / "docs" / "results" / "phantom_contacts"
+    assert quoted in (page / "README.md").read_text()
+    rows = read_rows(page / f"usb_seed{seed}_offpath_eval4_pcm_{pcm}.csv")
+    depth = [1000 * float(r["max_penetration"]) for r in rows]
+    phantom = [r for r, d in zip(rows, depth) if d > 2.0]
+    cells = [c.strip() for c in quoted.strip("|").split("|")]
+    assert cells[2].startswith(f"{sum(r['success'] == '1' for r in rows)}/{len(rows)}")
+    assert cells[3].startswith(str(len(phantom)))
+    if phantom:
+        low, high = min(1000 * float(r["max_penetration"]) for r in phantom), max(depth)
+        assert f"({low:.1f}–{high:.1f} mm)" in cells[3]
+        assert cells[4] == str(sum(r["success"] == "0" for r in phantom))
+    assert cells[5] == f"{max(depth):.2f} mm"
