@@ -24,6 +24,10 @@ SATURATED = 0.95
 #: "stalled": a jammed insertion sits still at one depth for most of its 300 steps
 STALL_TOLERANCE = 1e-4
 
+#: a penetration deeper than this (m) is no contact a millimetre's clearance can make: the
+#: contact solver's phantom (docs/results/phantom_contacts/), named in a failed episode's line
+PHANTOM_PENETRATION = 0.002
+
 #: each per-episode column of :meth:`EvalResult.episode_rows` and the
 #: :class:`EvalResult` list it is read from, by name
 _EPISODE_FIELDS = {
@@ -160,6 +164,9 @@ class EvalResult:
                 parts.append(f"contact force {row['contact_force']:.1f} N")
             parts.append(f"clutter touched on {row['clutter_contacts']} steps")
             parts.append(f"box clipped {row['box_clipped']:.0%} of steps")
+            deepest = row["max_penetration"]
+            if deepest is not None and deepest > PHANTOM_PENETRATION:
+                parts.append(f"a penetration {deepest * 1000:.1f} mm deep (a phantom contact?)")
             lines.append(f"episode {row['episode']} (reset seed {row['seed']}): "
                          + ", ".join(parts))
         return lines

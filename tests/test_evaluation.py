@@ -181,6 +181,10 @@ def test_an_episode_row_keeps_the_deepest_penetration_of_any_step():
     result = evaluate(zero_policy, DepthEnv([0.0001, 0.0117, 0.0002]), episodes=2, seed=0)
     assert result.max_penetration == [0.0117, 0.0117]
     assert [row["max_penetration"] for row in result.episode_rows()] == [0.0117, 0.0117]
+    assert result.describe_failures()[0].endswith(
+        "a penetration 11.7 mm deep (a phantom contact?)")
+    shallow = evaluate(zero_policy, DepthEnv([0.0001, 0.0015]), episodes=1, seed=0)
+    assert "penetration" not in shallow.describe_failures()[0]
     # an env that reports none leaves the cell empty
     coin = evaluate(zero_policy, CoinEnv(p=0.5), episodes=2, seed=0)
     assert np.isnan(coin.max_penetration).all()
