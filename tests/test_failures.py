@@ -196,3 +196,15 @@ def test_the_phantom_contacts_page_quotes_its_replay_tables(seed, pcm, quoted):
         assert f"({low:.1f}–{high:.1f} mm)" in cells[3]
         assert cells[4] == str(sum(r["success"] == "0" for r in phantom))
     assert cells[5] == f"{max(depth):.2f} mm"
+
+
+def test_the_phantom_contacts_page_quotes_the_plugs_replay_table():
+    page = Path(__file__).resolve().parents[1] / "docs" / "results" / "phantom_contacts"
+    rows = read_rows(page / "plug_seed44_lterm10_eval2_pcm_on.csv")
+    deep = sorted(1000 * float(r["max_penetration"]) for r in rows
+                  if float(r["max_penetration"]) > 0.002)
+    failed = sum(r["success"] == "0" for r in rows if float(r["max_penetration"]) > 0.002)
+    text = " ".join((page / "README.md").read_text().split())
+    assert (f"{sum(r['success'] == '1' for r in rows)}/50 (the run's own: 8/50), {len(deep)} "
+            f"episodes with a penetration over 2 mm ({deep[0]:.2f}, {deep[1]:.2f} and "
+            f"{deep[2]:.2f} mm), all {failed} failed") in text
