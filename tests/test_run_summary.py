@@ -274,3 +274,12 @@ def test_the_recover_off_path_page_quotes_the_totals_of_both_rules():
     assert len(runs) == 8
     assert "interventions.recover_off_path false): 4 runs (seeds 50, 51, 52, 53)" in block
     assert "interventions.recover_off_path true): 4 runs (seeds 50, 51, 52, 53)" in block
+
+
+def test_the_plug_l_term_10_page_quotes_the_totals_of_both_settings():
+    # docs/results/plug_lterm10: the two plug seeds that reached 50/50 with l_term 50, again
+    # with the paper's l_term 10
+    runs, block = _page_summary(RESULTS.parent / "plug_lterm10")
+    assert len(runs) == 4
+    assert "(interventions.l_term 10): 2 runs (seeds 40, 44)" in block
+    assert "within 5000       0 of 2; best 25/50 (seed 44, step 4036)" in block
