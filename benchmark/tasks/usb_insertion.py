@@ -50,9 +50,10 @@ class UsbInsertionTask(InsertionTask):
 
     task_name = "usb_insertion"
     grasp_height = 0.015
-    # PhysX's persistent contact manifolds made a phantom contact 10-16 mm deep when the shell's
-    # tip rested across the opening's edge (in 0.2 mm, a few mm off the axis), its push balanced
-    # by another contact's: the plug stayed there for good, a 2 cm pull moving it 0.01 mm. It
+    # PhysX's persistent contact manifolds made a phantom contact 11.7 mm deep when the shell's
+    # tip rested on the opening's edge (0.2 mm in, 0.5-4 mm off the axis), its push balanced
+    # by another contact's: the plug stayed there for good, three full-action pulls (1 cm
+    # targets) moving it 0.01 mm. It
     # came in 12 of one policy's 50 evaluation episodes, none without them; the demo replays
     # either way (tests/test_tasks_insertion.py, docs/results/phantom_contacts/).
     enable_pcm = False
