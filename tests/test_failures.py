@@ -9,7 +9,7 @@ from test_evaluation import CoinEnv  # tests/ is on sys.path (pytest prepend imp
 
 from autoserl.atomic import atomic_write_csv
 from autoserl.cli import main
-from autoserl.evaluation import EPISODE_COLUMNS, EvalResult, evaluate
+from autoserl.evaluation import EPISODE_COLUMNS, PHANTOM_PENETRATION, EvalResult, evaluate
 from autoserl.failures import FailureCriteria, read_failures, run_failures
 from autoserl.plots import read_rows
 from autoserl.trainer import EVAL_EPISODE_FIELDS
@@ -187,7 +187,7 @@ def test_the_phantom_contacts_page_quotes_its_replay_tables(seed, pcm, quoted):
     assert quoted in (page / "README.md").read_text()
     rows = read_rows(page / f"usb_seed{seed}_offpath_eval4_pcm_{pcm}.csv")
     depth = [1000 * float(r["max_penetration"]) for r in rows]
-    phantom = [r for r, d in zip(rows, depth) if d > 2.0]
+    phantom = [r for r, d in zip(rows, depth) if d > 1000 * PHANTOM_PENETRATION]
     cells = [c.strip() for c in quoted.strip("|").split("|")]
     assert cells[2].startswith(f"{sum(r['success'] == '1' for r in rows)}/{len(rows)}")
     assert cells[3].startswith(str(len(phantom)))
@@ -201,9 +201,9 @@ def test_the_phantom_contacts_page_quotes_its_replay_tables(seed, pcm, quoted):
 def test_the_phantom_contacts_page_quotes_the_plugs_replay_table():
     page = Path(__file__).resolve().parents[1] / "docs" / "results" / "phantom_contacts"
     rows = read_rows(page / "plug_seed44_lterm10_eval2_pcm_on.csv")
-    deep = sorted(1000 * float(r["max_penetration"]) for r in rows
-                  if float(r["max_penetration"]) > 0.002)
-    failed = sum(r["success"] == "0" for r in rows if float(r["max_penetration"]) > 0.002)
+    phantom = [r for r in rows if float(r["max_penetration"]) > PHANTOM_PENETRATION]
+    deep = sorted(1000 * float(r["max_penetration"]) for r in phantom)
+    failed = sum(r["success"] == "0" for r in phantom)
     text = " ".join((page / "README.md").read_text().split())
     assert (f"{sum(r['success'] == '1' for r in rows)}/50 (the run's own: 8/50), {len(deep)} "
             f"episodes with a penetration over 2 mm ({deep[0]:.2f}, {deep[1]:.2f} and "
