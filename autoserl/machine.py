@@ -5,7 +5,8 @@ on the same numerical path: torch and inductor pick their vector kernels by the 
 instruction set (AVX2, AVX-512), and kernels of another width sum in another order. Two runs of
 one seed on an AVX2 and an AVX-512 CPU agree to ~1e-4 in the first learner losses and then take
 different paths. ``machine.jsonl`` in the run directory (one line per start or resume) says
-which path a run took, so a reproduction can be checked against it.
+which path a run took, so a reproduction can be checked against it. It also names the code:
+the git commit the ``autoserl`` package was imported from, where that is a git checkout.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import subprocess
 import time
 from importlib import metadata
 from pathlib import Path
@@ -47,6 +49,30 @@ def _version(package: str) -> str | None:
         return None
 
 
+def _git(root: Path, *args: str) -> str | None:
+    try:
+        done = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True,
+                              timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return done.stdout.strip() if done.returncode == 0 else None
+
+
+def source_commit() -> str | None:
+    """The commit of the git checkout the ``autoserl`` package runs from, ``+dirty`` when a
+    tracked file differs from it; ``None`` for an installed copy (a package inside some other
+    repository's ignored folder, a virtual environment's, is not that repository's code)."""
+    root = Path(__file__).resolve().parent.parent
+    top = _git(root, "rev-parse", "--show-toplevel")
+    if top is None or Path(top).resolve() != root:
+        return None
+    commit = _git(root, "rev-parse", "--short=12", "HEAD")
+    if commit is None:
+        return None
+    changed = _git(root, "status", "--porcelain", "--untracked-files=no")
+    return commit + ("+dirty" if changed else "")
+
+
 def describe() -> dict[str, Any]:
     """The machine and the numerical libraries: CPU, torch's CPU kernel level, GPU, versions."""
     import torch
@@ -61,6 +87,7 @@ def describe() -> dict[str, Any]:
         "torch": torch.__version__,
         "sapien": _version("sapien"),
         "autoserl": _version("autoserl"),
+        "code": source_commit(),
     }
 
 

@@ -37,12 +37,21 @@ def read_run_config(run_dir: str | Path) -> dict:
 def run_settings(config: dict) -> dict[str, Any]:
     """A run config's settings under dotted keys (:func:`flatten_config`). An intervention
     setting added to the library after the run was written reads as its default, which is
-    what that run ran with: runs from before and after the addition still count as one cell."""
+    what that run ran with: runs from before and after the addition still count as one cell.
+    So does the ``physics`` of a config written before configs recorded it
+    (:func:`autoserl.tasks.run_physics`: what the task ran with then), where the task's
+    provider is installed to say."""
+    from autoserl import tasks
     from autoserl.intervention.config import InterventionConfig  # the package imports gymnasium
 
     interventions = config.get("interventions")
     if isinstance(interventions, dict):
         config = {**config, "interventions": {**InterventionConfig().to_dict(), **interventions}}
+    if "physics" not in config and config.get("task") and not config.get("robot"):
+        try:
+            config = {**config, "physics": tasks.run_physics(config)}
+        except ValueError:  # a task no installed provider knows: its physics stay unknown
+            pass
     return flatten_config(config)
 
 

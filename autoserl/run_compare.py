@@ -67,6 +67,9 @@ class RunComparison:
     settings: list[tuple[str, Any, Any]] = field(default_factory=list)
     reference_machines: list[str] = field(default_factory=list)
     run_machines: list[str] = field(default_factory=list)
+    #: the code commits each run started or resumed with (``machine.jsonl``), where recorded
+    reference_code: list[str] = field(default_factory=list)
+    run_code: list[str] = field(default_factory=list)
 
     @property
     def same_path(self) -> bool:
@@ -78,6 +81,9 @@ class RunComparison:
             out.append(f"  setting differs   {setting}: {ref!r} in the reference, {here!r} here")
         out.append(f"  reference ran on  {'; '.join(self.reference_machines) or 'not recorded'}")
         out.append(f"  this ran on       {'; '.join(self.run_machines) or 'not recorded'}")
+        if self.reference_code or self.run_code:
+            out.append(f"  reference code    {', '.join(self.reference_code) or 'not recorded'}")
+            out.append(f"  this code         {', '.join(self.run_code) or 'not recorded'}")
         counted = ", ".join(f"{log.removesuffix('.csv')} {n}" for log, n in self.rows.items())
         out.append(f"  rows compared     {counted} (to step {self.limit - 1})")
         if self.difference is not None:
@@ -105,19 +111,23 @@ class RunComparison:
         return {**asdict(self), "same_path": self.same_path}
 
 
-def _machines(run_dir: Path) -> list[str]:
-    """Each distinct machine a run started or resumed on, as ``cpu, kernel level``."""
+def _machine_entries(run_dir: Path) -> list[dict[str, Any]]:
     path = run_dir / MACHINE_LOG
     if not path.is_file():
         return []
-    seen: list[str] = []
-    for line in path.read_text().splitlines():
-        if line.strip():
-            entry = json.loads(line)
-            name = f"{entry.get('cpu') or '?'}, {entry.get('torch_cpu_capability') or '?'}"
-            if name not in seen:
-                seen.append(name)
-    return seen
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _machines(run_dir: Path) -> list[str]:
+    """Each distinct machine a run started or resumed on, as ``cpu, kernel level``."""
+    names = (f"{e.get('cpu') or '?'}, {e.get('torch_cpu_capability') or '?'}"
+             for e in _machine_entries(run_dir))
+    return list(dict.fromkeys(names))
+
+
+def _code(run_dir: Path) -> list[str]:
+    """Each distinct code commit a run started or resumed with (entries of older code name none)."""
+    return list(dict.fromkeys(e["code"] for e in _machine_entries(run_dir) if e.get("code")))
 
 
 def _run_dir(path: str | Path) -> Path:
@@ -156,7 +166,8 @@ def compare_runs(reference: str | Path, run: str | Path) -> RunComparison:
     # two runs of one budget both played its final rows; otherwise only the longer did
     limit = min(budgets) + (budgets[0] == budgets[1])
     result = RunComparison(reference=str(ref_dir), run=str(run_dir), limit=limit,
-                           reference_machines=_machines(ref_dir), run_machines=_machines(run_dir))
+                           reference_machines=_machines(ref_dir), run_machines=_machines(run_dir),
+                           reference_code=_code(ref_dir), run_code=_code(run_dir))
     ref_flat, run_flat = run_settings(ref_config), run_settings(run_config)
     for key in sorted(set(ref_flat) | set(run_flat)):
         if key not in PATH_NEUTRAL_SETTINGS and ref_flat.get(key) != run_flat.get(key):

@@ -5,7 +5,9 @@ A provider is a module registered under the ``autoserl.tasks`` entry-point group
 **options)`` and ``load_demo(task)``; optionally ``record_demos(task, n, seed)`` for methods that
 start from several demonstrations, ``make_planner(task, env)`` for the intervention moves, and
 ``make_eval_env(task, **kwargs)`` for an evaluation env whose episodes depend only on their
-reset seeds and the policy (when ``make_env``'s do not).
+reset seeds and the policy (when ``make_env``'s do not); ``physics(task, **options)`` for the
+simulator settings a run records (:func:`physics`), with ``unrecorded_physics(task, **options)``
+for run configs written before it did.
 ``make_env`` should reject an option it does not know with :func:`check_env_options`.
 The simulated benchmark and the kinematic cell register themselves this way, so the library
 never imports them (DESIGN.md: nothing in ``autoserl/`` imports ``benchmark/`` or ``real/``).
@@ -101,6 +103,30 @@ def run_demos(config: Mapping[str, Any], obs_mode: str | None = None) -> list[De
         return [Demonstration.load(p) for p in config["demo_files"]]
     return record_demos(config["task"], config["num_demos"], config["train"]["seed"],
                         obs_mode=obs_mode or config.get("obs_mode", "state"))
+
+
+def physics(task: str, env_options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The simulator settings ``make_env(task, **env_options)`` resolves that set one cell of
+    the task apart from another (PhysX's contact manifolds, for the benchmark): a run config
+    records them, so a run keeps its physics when a task's default changes. Empty where the
+    provider has no ``physics``."""
+    factory = getattr(provider(task), "physics", None)
+    return dict(factory(task, **dict(env_options or {}))) if factory is not None else {}
+
+
+def run_physics(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The physics a run config's env is built with: its ``physics``; for a config written
+    before run configs recorded it, the provider's ``unrecorded_physics`` (what the task ran
+    with then). Empty for a robot run and for a provider without either."""
+    if config.get("robot"):
+        return {}
+    if "physics" in config:
+        return dict(config["physics"] or {})
+    module = provider(config["task"])
+    factory = getattr(module, "unrecorded_physics", None) or getattr(module, "physics", None)
+    if factory is None:
+        return {}
+    return dict(factory(config["task"], **dict(config.get("env_options") or {})))
 
 
 def check_env_options(task: str, factory: Callable[..., Any], options: Mapping[str, Any],

@@ -21,10 +21,16 @@ from autoserl.tasks import check_env_options
 from benchmark.demos import demo_path
 from benchmark.tasks import TASK_CLASSES, task_class
 
-__all__ = ["TASKS", "load_demo", "make_env", "make_eval_env", "record_demos", "scene_description"]
+__all__ = ["TASKS", "load_demo", "make_env", "make_eval_env", "physics", "record_demos",
+           "scene_description", "unrecorded_physics"]
 
 #: The tasks ``make_env`` builds, in DESIGN.md's order.
 TASKS: tuple[str, ...] = tuple(TASK_CLASSES)
+
+#: The physics a task ran with before run configs recorded it (``run_config.json``'s
+#: ``physics``, from 2026-12-24), where that is not today's default: USB insertion had PhysX's
+#: persistent contact manifolds on until commit 4c602b7.
+UNRECORDED_PHYSICS: dict[str, dict[str, Any]] = {"usb_insertion": {"enable_pcm": True}}
 
 
 def make_env(task: str, obs_mode: str = "state", seed: int | None = None,
@@ -102,6 +108,22 @@ def make_eval_env(task: str, obs_mode: str = "state", seed: int | None = None,
     on envs built without it. The rebuild costs about 0.2 s a reset."""
     options.setdefault("deterministic_resets", True)
     return make_env(task, obs_mode=obs_mode, seed=seed, **options)
+
+
+def physics(task: str, **options: Any) -> dict[str, Any]:
+    """The simulator settings that tell two cells of ``task`` apart and that ``make_env(task,
+    **options)`` gets, resolved: ``enable_pcm`` (PhysX's persistent contact manifolds; each
+    task has its default, the option of that name overrides it). ``make_env(task,
+    **physics(task, **options), **options)`` builds the same cell as ``make_env(task,
+    **options)``, whatever the task's defaults become later."""
+    pcm = options.get("enable_pcm")
+    return {"enable_pcm": bool(task_class(task).enable_pcm if pcm is None else pcm)}
+
+
+def unrecorded_physics(task: str, **options: Any) -> dict[str, Any]:
+    """:func:`physics` for a run config written before run configs recorded it: the task's
+    defaults of that time (:data:`UNRECORDED_PHYSICS`), under the run's own options."""
+    return physics(task, **{**UNRECORDED_PHYSICS.get(task, {}), **options})
 
 
 def load_demo(task: str, obs_mode: str = "state") -> Demonstration:

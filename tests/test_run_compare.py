@@ -115,6 +115,16 @@ def test_settings_that_differ_are_named_and_other_kernels_noted(tmp_path):
     text = "\n".join(c.lines())
     assert "setting differs   sac.critic_ensemble_size: 10 in the reference, 2 here" in text
     assert "the kernel levels differ" in text
+    assert "code" not in text  # the reference's machine.jsonl predates the commit it records
+    # one start, then a resume with other code: each commit once, in order
+    (run / "machine.jsonl").write_text("".join(
+        json.dumps({**entry, "step": step, "code": code}) + "\n"
+        for step, code in [(0, "27fd88314a39"), (1000, "27fd88314a39"),
+                           (2000, "9c4e3fd1c2b0+dirty")]))
+    c = compare_runs(ref, run)
+    assert (c.reference_code, c.run_code) == ([], ["27fd88314a39", "9c4e3fd1c2b0+dirty"])
+    assert c.lines()[4:6] == ["  reference code    not recorded",
+                              "  this code         27fd88314a39, 9c4e3fd1c2b0+dirty"]
 
 
 def test_per_episode_evaluation_logs_are_compared_when_both_runs_wrote_them(tmp_path):

@@ -238,6 +238,32 @@ def test_a_setting_newer_than_a_run_reads_as_its_default(tmp_path, recover_off_p
     assert differs == (["interventions.recover_off_path"] if recover_off_path else [])
 
 
+def test_usb_runs_with_and_without_contact_manifolds_are_two_cells(tmp_path):
+    """Seed 50's run_config.json predates the ``physics`` record: it ran with PhysX's persistent
+    contact manifolds, as USB did before 4c602b7, and counts apart from a run that records them
+    off (today's USB default) and with one that records them on."""
+    import shutil
+
+    old = RESULTS / "usb_seed50_avx2_10346"
+    assert "physics" not in json.loads((old / "run_config.json").read_text())
+    copies = {}
+    for pcm in (False, True):
+        copies[pcm] = tmp_path / f"usb_seed50_pcm_{pcm}"
+        shutil.copytree(old, copies[pcm])
+        config = json.loads((copies[pcm] / "run_config.json").read_text())
+        config["physics"] = {"enable_pcm": pcm}
+        (copies[pcm] / "run_config.json").write_text(json.dumps(config))
+    runs = [summarize_run(r, budget=5000) for r in (old, copies[False], copies[True])]
+    groups = group_totals(runs)
+    assert [(g.settings, [r.run_dir for r in g.runs]) for g in groups] == [
+        ({"physics.enable_pcm": "true"}, [str(old), str(copies[True])]),
+        ({"physics.enable_pcm": "false"}, [str(copies[False])])]
+    assert groups[1].lines()[0] == ("usb_insertion, autoserl (physics.enable_pcm false): 1 run "
+                                    "(seed 50)")
+    assert compare_runs(old, copies[False]).settings == [("physics.enable_pcm", True, False)]
+    assert compare_runs(old, copies[True]).settings == []
+
+
 def _page_summary(page_dir: Path) -> tuple[list[Path], str]:
     """The run directories a results page's ``autoserl summary ... --budget 5000`` command names
     (run in the page's folder) and the totals block they give."""
@@ -251,35 +277,32 @@ def _page_summary(page_dir: Path) -> tuple[list[Path], str]:
     return runs, block
 
 
-def test_the_l_term_10_page_quotes_the_totals_of_both_settings():
-    # docs/results/lterm10_critics10_updates8: its four runs beside the l_term 50 runs of seeds 50
-    # and 51, counted apart by the setting, as the page's command (run in its folder) prints them
-    runs, block = _page_summary(RESULTS.parent / "lterm10_critics10_updates8")
-    assert len(runs) == 6
-    assert "(interventions.l_term 10): 4 runs (seeds 50, 51, 52, 53)" in block
+#: results pages whose ``autoserl summary`` command sets their runs beside others trained
+#: differently: the page, how many runs the command names, lines its totals block must hold
+SETTINGS_PAGES = {
+    # its four runs beside the l_term 50 runs of seeds 50 and 51, counted apart by the setting
+    "lterm10_critics10_updates8": (6, [
+        "(interventions.l_term 10): 4 runs (seeds 50, 51, 52, 53)"]),
+    # its four runs beside the four l_term 10 runs with the hub, counted apart by the env option
+    "noclutter_lterm10_critics10_updates8": (8, [
+        "env_options.clutter false): 4 runs (seeds 50, 51, 52, 53)",
+        "env_options.clutter –): 4 runs (seeds 50, 51, 52, 53)"]),
+    # the hub runs with the paper's recovery and with the option
+    "recover_off_path": (8, [
+        "interventions.recover_off_path false): 4 runs (seeds 50, 51, 52, 53)",
+        "interventions.recover_off_path true): 4 runs (seeds 50, 51, 52, 53)"]),
+    # the two plug seeds that reached 50/50 with l_term 50, again with the paper's l_term 10
+    "plug_lterm10": (4, [
+        "(interventions.l_term 10): 2 runs (seeds 40, 44)",
+        "within 5000       0 of 2; best 25/50 (seed 44, step 4036)"]),
+}
 
 
-def test_the_no_clutter_page_quotes_the_totals_with_and_without_the_hub():
-    # docs/results/noclutter_lterm10_critics10_updates8: its four runs beside the four l_term 10
-    # runs with the hub, counted apart by the env option
-    runs, block = _page_summary(RESULTS.parent / "noclutter_lterm10_critics10_updates8")
-    assert len(runs) == 8
-    assert "env_options.clutter false): 4 runs (seeds 50, 51, 52, 53)" in block
-    assert "env_options.clutter –): 4 runs (seeds 50, 51, 52, 53)" in block
-
-
-def test_the_recover_off_path_page_quotes_the_totals_of_both_rules():
-    # docs/results/recover_off_path: the hub runs with the paper's recovery and with the option
-    runs, block = _page_summary(RESULTS.parent / "recover_off_path")
-    assert len(runs) == 8
-    assert "interventions.recover_off_path false): 4 runs (seeds 50, 51, 52, 53)" in block
-    assert "interventions.recover_off_path true): 4 runs (seeds 50, 51, 52, 53)" in block
-
-
-def test_the_plug_l_term_10_page_quotes_the_totals_of_both_settings():
-    # docs/results/plug_lterm10: the two plug seeds that reached 50/50 with l_term 50, again
-    # with the paper's l_term 10
-    runs, block = _page_summary(RESULTS.parent / "plug_lterm10")
-    assert len(runs) == 4
-    assert "(interventions.l_term 10): 2 runs (seeds 40, 44)" in block
-    assert "within 5000       0 of 2; best 25/50 (seed 44, step 4036)" in block
+@pytest.mark.parametrize("page", list(SETTINGS_PAGES))
+def test_a_results_page_quotes_the_totals_of_the_settings_it_compares(page):
+    # the page's command, run in its folder, prints the block the page quotes
+    runs, block = _page_summary(RESULTS.parent / page)
+    count, quoted = SETTINGS_PAGES[page]
+    assert len(runs) == count
+    for line in quoted:
+        assert line in block

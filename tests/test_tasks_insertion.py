@@ -223,6 +223,36 @@ def test_runs_evaluate_on_an_env_that_rebuilds_its_scene_at_every_reset(tmp_path
         trainer.eval_env.close()
 
 
+def test_a_run_keeps_the_physics_its_config_records_and_an_older_config_its_tasks_of_then(
+        tmp_path):
+    """USB insertion ran with persistent contact manifolds until 4c602b7: a run config records
+    the physics it resolved, so a run's env keeps them whatever the task's default becomes, and
+    a config from before the record (every published USB run) builds the cell it trained in."""
+    from autoserl import tasks
+    from autoserl.commands.train import build_trainer, make_run_config
+
+    config = make_run_config("usb_insertion", "serl", sac={"compile": False})
+    assert config["physics"] == {"enable_pcm": False}
+    assert make_run_config("usb_insertion", env_options={"enable_pcm": True})["physics"] == {
+        "enable_pcm": True}
+    assert make_run_config("plug_insertion")["physics"] == {"enable_pcm": True}
+    assert make_run_config("kinematic_insertion")["physics"] == {}  # a provider without physics
+    older = {key: value for key, value in config.items() if key != "physics"}
+    recorded_on = {**config, "physics": {"enable_pcm": True}}
+    assert tasks.run_physics(older) == {"enable_pcm": True}
+    assert tasks.run_physics({**older, "task": "plug_insertion"}) == {"enable_pcm": True}
+    assert tasks.run_physics({**config, "robot": {"task": "usb_insertion"}}) == {}
+    for name, run, pcm in [("now", config, False), ("older", older, True),
+                           ("recorded_on", recorded_on, True)]:
+        trainer = build_trainer(run, tmp_path / name, progress=False)
+        try:
+            assert trainer.env.unwrapped.task.enable_pcm is pcm
+            assert trainer.eval_env.unwrapped.task.enable_pcm is pcm
+        finally:
+            trainer.env.close()
+            trainer.eval_env.close()
+
+
 def test_recover_points_bracket_the_engagement(demo):
     depth = np.asarray(demo.metadata["insertion_depth"])
     force = np.asarray(demo.metadata["contact_force"])

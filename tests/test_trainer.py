@@ -21,6 +21,7 @@ from autoserl.checkpoint import load_checkpoint
 from autoserl.evaluation import EPISODE_COLUMNS, episode_seed
 from autoserl.intervention import InterventionConfig
 from autoserl.learner import SACConfig
+from autoserl.machine import source_commit
 from autoserl.trainer import TrainConfig, Trainer
 from benchmark.kinematic import KinematicInsertionEnv, record_demo
 
@@ -234,6 +235,7 @@ def test_sigkill_then_resume_continues_exactly(tmp_path):
     assert [e["step"] for e in starts] == [0, step]
     assert starts[1]["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability()
     assert starts[1]["torch"] == torch.__version__ and starts[1]["cpu"]
+    assert starts[1]["code"] == source_commit()  # this checkout's commit (tests/test_machine.py)
 
 
 class _ResetSeeds(gym.Wrapper):

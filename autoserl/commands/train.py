@@ -159,6 +159,8 @@ def make_run_config(task: str, method: str = "autoserl", *, num_demos: int = 1,
         "num_demos": int(num_demos),
         "demo_files": list(demo_files or []),
         "env_options": dict(env_options or {}),
+        # resolved, so the run keeps its cell if a task's default changes (tasks.physics)
+        "physics": None if robot else tasks.physics(task, env_options),
         "train": asdict(TrainConfig(**(train or {}))),
         "sac": SACConfig(**sac).to_dict(),
         "interventions": (asdict(InterventionConfig(**(interventions or {})))
@@ -209,7 +211,8 @@ def build_trainer(config: dict, run_dir: Path, progress: bool = True,
         return Trainer(_robot_env(robot), tasks.run_demos(config), run_dir,
                        interventions=interventions, sac=sac, config=train)
     demos = tasks.run_demos(config)
-    env_kwargs = {"obs_mode": config["obs_mode"], **config["env_options"]}
+    env_kwargs = {"obs_mode": config["obs_mode"], **tasks.run_physics(config),
+                  **config["env_options"]}
     env = tasks.make_env(task, **env_kwargs)
     eval_env = tasks.make_eval_env(task, **env_kwargs)
     planner = None
