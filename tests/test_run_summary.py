@@ -295,6 +295,11 @@ SETTINGS_PAGES = {
     "plug_lterm10": (4, [
         "(interventions.l_term 10): 2 runs (seeds 40, 44)",
         "within 5000       0 of 2; best 25/50 (seed 44, step 4036)"]),
+    # USB without PCM on seeds 50-53 beside their runs with it, whose configs predate the record
+    "usb_nopcm_lterm10": (8, [
+        "(physics.enable_pcm false): 4 runs (seeds 50, 51, 52, 53)",
+        "(physics.enable_pcm true): 4 runs (seeds 50, 51, 52, 53)",
+        "within 5000       0 of 4; best 24/50 (seed 52, step 5000)"]),
 }
 
 
