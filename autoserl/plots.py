@@ -47,9 +47,10 @@ def run_settings(config: dict) -> dict[str, Any]:
     interventions = config.get("interventions")
     if isinstance(interventions, dict):
         config = {**config, "interventions": {**InterventionConfig().to_dict(), **interventions}}
-    if "physics" not in config and config.get("task") and not config.get("robot"):
-        try:
-            config = {**config, "physics": tasks.run_physics(config)}
+    if "physics" not in config and config.get("task"):
+        try:  # a robot run's cell is the real one: None, as make_run_config writes it
+            config = {**config,
+                      "physics": None if config.get("robot") else tasks.run_physics(config)}
         except ValueError:  # a task no installed provider knows: its physics stay unknown
             pass
     return flatten_config(config)

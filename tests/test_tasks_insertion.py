@@ -230,6 +230,7 @@ def test_a_run_keeps_the_physics_its_config_records_and_an_older_config_its_task
     a config from before the record (every published USB run) builds the cell it trained in."""
     from autoserl import tasks
     from autoserl.commands.train import build_trainer, make_run_config
+    from autoserl.plots import run_settings
 
     config = make_run_config("usb_insertion", "serl", sac={"compile": False})
     assert config["physics"] == {"enable_pcm": False}
@@ -242,6 +243,12 @@ def test_a_run_keeps_the_physics_its_config_records_and_an_older_config_its_task
     assert tasks.run_physics(older) == {"enable_pcm": True}
     assert tasks.run_physics({**older, "task": "plug_insertion"}) == {"enable_pcm": True}
     assert tasks.run_physics({**config, "robot": {"task": "usb_insertion"}}) == {}
+    # a robot run records none, and one from before the record reads the same
+    robot = make_run_config("usb_insertion", robot={"task": "usb_insertion"})
+    assert robot["physics"] is None
+    robot_older = {key: value for key, value in robot.items() if key != "physics"}
+    assert run_settings(robot)["physics"] is None and run_settings(robot_older)["physics"] is None
+    assert run_settings(older)["physics.enable_pcm"] is True
     for name, run, pcm in [("now", config, False), ("older", older, True),
                            ("recorded_on", recorded_on, True)]:
         trainer = build_trainer(run, tmp_path / name, progress=False)
