@@ -308,6 +308,23 @@ def check_critic_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def centring_command(args: argparse.Namespace) -> int:
+    from autoserl.centring import DEFAULT_OFFSETS_MM, check_centring, default_indices
+    from autoserl.diagnostics import first_demo_arrays
+
+    trainer, config = _trainer_at_checkpoint(Path(args.run_dir))
+    demo = trainer.demos[0]
+    indices = args.indices or default_indices(demo.recover_points)
+    check = check_centring(trainer.agent, first_demo_arrays(trainer), indices, args.axes,
+                           args.offsets_mm or DEFAULT_OFFSETS_MM)
+    print(f"centring of {args.run_dir} ({config['task']}, {config['method']}, step "
+          f"{trainer.step}; demo of {len(demo.actions)} actions, recover points "
+          f"{demo.recover_points[0]} and {demo.recover_points[1]}):\n{check}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(check.to_dict(), indent=2))
+    return 0
+
+
 def takeover_command(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -487,6 +504,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("run_dir", help="a run directory written by `autoserl train`")
     c.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
     c.set_defaults(func=check_critic_command)
+
+    ce = sub.add_parser(
+        "centring", help="does the policy steer back to the demo's path, and where would it "
+                         "settle?",
+        description=("At demo states, moves the observed TCP position by a few millimetres "
+                     "along each axis and reads the policy's deterministic action along it: the "
+                     "action at the demo's pose (bias), its slope per millimetre (gain; "
+                     "negative steers back) and the offset where it would come to rest. A "
+                     "policy that ends beside the hole, pressing on its face, shows a bias its "
+                     "gain cannot undo. See autoserl.centring."))
+    ce.add_argument("run_dir", help="a run directory written by `autoserl train`")
+    ce.add_argument("--indices", type=int, nargs="+", metavar="I",
+                    help="demo states to probe (default: rp0, midway to rp1, rp1)")
+    ce.add_argument("--axes", default="xy",
+                    help="base-frame axes to move along, letters of xyz (default: xy, across "
+                         "the insertion tasks' downward axis)")
+    ce.add_argument("--offsets-mm", type=float, nargs="+", metavar="MM",
+                    help="offsets in millimetres, 0 among them (default: -4 -2 -1 0 1 2 4)")
+    ce.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
+    ce.set_defaults(func=centring_command)
 
     to = sub.add_parser(
         "takeover", help="the policy's success when it takes over along the demo",
