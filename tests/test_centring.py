@@ -147,3 +147,49 @@ def test_autoserl_centring_reports_a_runs_policy_at_its_checkpoint(tmp_path, kin
     bad = subprocess.run([str(BIN / "autoserl"), "centring", str(kinematic_run), "--indices",
                           "100000"], capture_output=True, text=True, timeout=600)
     assert bad.returncode == 2 and "must lie in [0, " in bad.stderr
+
+
+def _average_ranks(values: np.ndarray) -> np.ndarray:
+    order = np.argsort(values, kind="stable")
+    ranks = np.empty(len(values))
+    ranks[order] = np.arange(1, len(values) + 1)
+    for value in np.unique(values):  # ties share their mean rank
+        ranks[values == value] = ranks[values == value].mean()
+    return ranks
+
+
+def test_the_centring_page_quotes_its_checkpoints_numbers_and_scores():
+    """Every row of ``docs/results/centring/``'s table is its JSON's ``rp0`` numbers and the
+    score its run's evaluation logged at that step; the quoted rank correlations follow."""
+    results = Path(__file__).resolve().parents[1] / "docs" / "results"
+    text = (results / "centring" / "README.md").read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| [`")]
+    assert len(rows) == 22
+    scores, weaker, at_5000 = [], [], []
+    for line in rows:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        page, run = cells[0].split("](../")[1].rstrip(")").split("/")
+        step = int(cells[2].replace(",", ""))
+        candidates = [results / "centring" / f"{page}__{run}@{step}.json",
+                      results / "centring" / f"{page}__{run}.json"]
+        numbers = json.loads(next(p for p in candidates if p.is_file()).read_text())
+        rp0 = min(r["index"] for r in numbers["responses"])
+        gain = {r["axis"]: r["gain"] for r in numbers["responses"] if r["index"] == rp0}
+        assert float(cells[4]) == pytest.approx(gain["x"], abs=5e-4)
+        assert float(cells[5]) == pytest.approx(gain["y"], abs=5e-4)
+        assert float(cells[6]) == pytest.approx(max(gain.values()), abs=5e-4)
+        logged = {int(r.split(",")[0]): int(r.split(",")[2]) for r in
+                  (results / page / run / "evaluations.csv").read_text().splitlines()[1:]}
+        assert cells[3] == f"{logged[step]}/50"
+        scores.append(logged[step])
+        weaker.append(max(gain.values()))
+        at_5000.append(step == 5000)
+    scores, weaker, at_5000 = np.array(scores, float), np.array(weaker), np.array(at_5000)
+
+    def spearman(a, b):
+        return float(np.corrcoef(_average_ranks(a), _average_ranks(b))[0, 1])
+
+    assert round(spearman(scores, weaker), 2) == -0.71
+    assert round(spearman(scores[at_5000], weaker[at_5000]), 2) == -0.67
+    assert at_5000.sum() == 18
+    assert "ρ = −0.71 over the 22 checkpoints" in text and "−0.67 over the 18" in text
