@@ -305,6 +305,11 @@ SETTINGS_PAGES = {
         "(physics.enable_pcm false): 2 runs (seeds 50, 51)",
         "within 5000       0 of 2; best 36/50 (seed 51, step 5000)",
         "full success      2 of 2 (at steps 7017, 9021)"]),
+    # the state normalizer's floor at 0.001 beside the default 0.01, seeds 50 and 51
+    "usb_nopcm_normfloor": (4, [
+        "(sac.state_norm_min_std 0.001): 2 runs (seeds 50, 51)",
+        "within 5000       0 of 2; best 29/50 (seed 50, step 4057)",
+        "(sac.state_norm_min_std 0.01): 2 runs (seeds 50, 51)"]),
 }
 
 
