@@ -17,8 +17,12 @@ def read_rows(path: str | Path) -> list[dict[str, str]]:
     path = Path(path)
     if not path.is_file():
         return []
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+    try:
+        with open(path, newline="") as fh:
+            return list(csv.DictReader(fh))
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not a CSV table (it is not text): pass a run directory "
+                         f"or a table `autoserl` wrote") from None
 
 
 def read_run_config(run_dir: str | Path) -> dict:

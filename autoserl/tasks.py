@@ -129,6 +129,13 @@ def run_physics(config: Mapping[str, Any]) -> dict[str, Any]:
     return dict(factory(config["task"], **dict(config.get("env_options") or {})))
 
 
+def run_env_kwargs(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The keyword arguments ``make_env(config["task"], ...)`` builds a run config's cell with:
+    its observation mode, its physics (:func:`run_physics`) and its ``env_options``."""
+    return {"obs_mode": config.get("obs_mode", "state"), **run_physics(config),
+            **dict(config.get("env_options") or {})}
+
+
 def check_env_options(task: str, factory: Callable[..., Any], options: Mapping[str, Any],
                       supplied: Iterable[str] = ()) -> None:
     """Raise a ``ValueError`` naming every key of ``options`` that ``factory`` does not take as a

@@ -163,8 +163,11 @@ def test_the_centring_page_quotes_its_checkpoints_numbers_and_scores():
     score its run's evaluation logged at that step; the quoted rank correlations follow."""
     results = Path(__file__).resolve().parents[1] / "docs" / "results"
     text = (results / "centring" / "README.md").read_text()
-    rows = [line for line in text.splitlines() if line.startswith("| [`")]
-    assert len(rows) == 22
+    first, later = text.split("## Two later runs, probed after the rank was found")
+    rows = [line for line in first.splitlines() if line.startswith("| [`")]
+    later_rows = [line for line in later.splitlines() if line.startswith("| [`")]
+    assert len(rows) == 22 and len(later_rows) == 2
+    rows += later_rows
     scores, weaker, at_5000 = [], [], []
     for line in rows:
         cells = [c.strip() for c in line.strip("|").split("|")]
@@ -189,7 +192,12 @@ def test_the_centring_page_quotes_its_checkpoints_numbers_and_scores():
     def spearman(a, b):
         return float(np.corrcoef(_average_ranks(a), _average_ranks(b))[0, 1])
 
-    assert round(spearman(scores, weaker), 2) == -0.71
-    assert round(spearman(scores[at_5000], weaker[at_5000]), 2) == -0.67
-    assert at_5000.sum() == 18
-    assert "ρ = −0.71 over the 22 checkpoints" in text and "−0.67 over the 18" in text
+    assert round(spearman(scores[:22], weaker[:22]), 2) == -0.71
+    assert round(spearman(scores[:22][at_5000[:22]], weaker[:22][at_5000[:22]]), 2) == -0.67
+    assert at_5000[:22].sum() == 18
+    assert "ρ = −0.71 over the 22 checkpoints" in first and "−0.67 over the 18" in first
+    # with the two runs probed after the rank was found
+    assert round(spearman(scores, weaker), 2) == -0.72
+    assert round(spearman(scores[at_5000], weaker[at_5000]), 2) == -0.69
+    assert at_5000.sum() == 20
+    assert "ρ = −0.72 over the 24 checkpoints" in later and "−0.69 over the 20" in later

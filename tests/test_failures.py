@@ -107,6 +107,12 @@ def test_bad_input_names_the_problem_and_the_fix(tmp_path, capsys):
     assert "--near-axis-mm must be positive" in capsys.readouterr().err
     assert main(["failures", "--went-in-mm", "-1", str(old_run)]) == 2
     assert "--went-in-mm must be positive" in capsys.readouterr().err
+    # a shell glob over a results page takes in its plots too
+    png = next((RESULTS.parent / "usb_nopcm_lterm50").glob("*.png"))
+    assert main(["failures", str(png)]) == 2
+    assert f"{png} is not a CSV table" in capsys.readouterr().err
+    assert main(["failures", "--resets-min-each", "0", str(old_run)]) == 2
+    assert "--resets-min-each must be at least 1" in capsys.readouterr().err
 
 
 def test_the_command_prints_one_table_per_source(capsys):

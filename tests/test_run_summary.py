@@ -300,10 +300,10 @@ SETTINGS_PAGES = {
         "(physics.enable_pcm false): 4 runs (seeds 50, 51, 52, 53)",
         "(physics.enable_pcm true): 4 runs (seeds 50, 51, 52, 53)",
         "within 5000       0 of 4; best 24/50 (seed 52, step 5000)"]),
-    # the l_term 50 learner without PCM on seeds 50 and 51 beside its runs with it
-    "usb_nopcm_lterm50": (4, [
-        "(physics.enable_pcm false): 2 runs (seeds 50, 51)",
-        "within 5000       0 of 2; best 36/50 (seed 51, step 5000)",
+    # the l_term 50 learner without PCM on seeds 50-53 beside the runs of seeds 50, 51 with it
+    "usb_nopcm_lterm50": (6, [
+        "(physics.enable_pcm false): 4 runs (seeds 50, 51, 52, 53)",
+        "within 5000       0 of 4; best 37/50 (seed 52, step 5000)",
         "full success      2 of 2 (at steps 7017, 9021)"]),
     # the state normalizer's floor at 0.001 beside the default 0.01, seeds 50 and 51
     "usb_nopcm_normfloor": (4, [

@@ -211,8 +211,7 @@ def build_trainer(config: dict, run_dir: Path, progress: bool = True,
         return Trainer(_robot_env(robot), tasks.run_demos(config), run_dir,
                        interventions=interventions, sac=sac, config=train)
     demos = tasks.run_demos(config)
-    env_kwargs = {"obs_mode": config["obs_mode"], **tasks.run_physics(config),
-                  **config["env_options"]}
+    env_kwargs = tasks.run_env_kwargs(config)
     env = tasks.make_env(task, **env_kwargs)
     eval_env = tasks.make_eval_env(task, **env_kwargs)
     planner = None
@@ -391,10 +390,22 @@ def failures_command(args: argparse.Namespace) -> int:
         raise ValueError(f"--went-in-mm must be positive, got {args.went_in_mm}")
     criteria = FailureCriteria(near_axis=args.near_axis_mm / 1000,
                                stalled_steps=args.stalled_steps, went_in=args.went_in_mm / 1000)
+    if args.resets_min_each < 1:
+        raise ValueError(f"--resets-min-each must be at least 1, got {args.resets_min_each}")
     reports = [run_failures(source, criteria) for source in args.sources]
     print("\n\n".join("\n".join(r.lines(markdown=args.markdown)) for r in reports))
     if args.json:
         Path(args.json).write_text(json.dumps([r.to_dict() for r in reports], indent=2))
+    if args.resets or args.resets_json:
+        from autoserl.reset_conditions import matrix_lines, reset_contrasts
+
+        each, pooled = reset_contrasts(args.sources, args.resets_min_each)
+        if len(each) > 1:
+            print("\n" + "\n".join(matrix_lines(each, markdown=args.markdown)))
+        print("\n" + "\n".join(pooled.lines(markdown=args.markdown)))
+        if args.resets_json:
+            Path(args.resets_json).write_text(json.dumps(
+                {"pooled": pooled.to_dict(), "runs": [r.to_dict() for r in each]}, indent=2))
     return 0
 
 
@@ -594,6 +605,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                          f"(default {STALLED_STEPS})")
     fa.add_argument("--markdown", action="store_true", help="print Markdown tables")
     fa.add_argument("--json", metavar="PATH", help="also write the tallies as JSON")
+    fa.add_argument("--resets", action="store_true",
+                    help="also contrast how the won and the failed episodes started: each "
+                         "episode's reset seed drawn again in the run's simulated cell (start "
+                         "offset, grasp offset) per run and pooled, over the evaluations with "
+                         "both outcomes; see autoserl.reset_conditions")
+    fa.add_argument("--resets-min-each", type=int, default=5, metavar="N",
+                    help="--resets uses the evaluations with at least N wins and N failures "
+                         "(default 5)")
+    fa.add_argument("--resets-json", metavar="PATH",
+                    help="write the --resets contrast as JSON (implies --resets)")
     fa.set_defaults(func=failures_command)
 
     ct = sub.add_parser(
