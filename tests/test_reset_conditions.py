@@ -342,7 +342,7 @@ def test_the_failure_causes_replays_are_the_runs_resets_and_the_page_counts_them
     evaluations: dict[int, set[int]] = {}
     for r in read_rows(RESULTS / "usb_nopcm_lterm50" / REPLAYED[52] / "eval_episodes.csv"):
         evaluations.setdefault(int(r["evaluation"]), set()).add(int(r["seed"]))
-    totals = {"default": 0, "no_grasp_variation": 0}
+    totals = {"default": 0, "no_grasp_variation": 0, "legacy": 0}
     more = [c for c in map(_cells, text.splitlines()) if c[0][:1].isdigit() and "(step" in c[0]]
     assert len(more) == 5
     for cells in more:
@@ -355,3 +355,4 @@ def test_the_failure_causes_replays_are_the_runs_resets_and_the_page_counts_them
     all_row = next(c for c in map(_cells, text.splitlines()) if c[0] == "all 250")
     assert all_row[1].startswith(f"**{totals['default']}/250")
     assert all_row[2].startswith(f"**{totals['no_grasp_variation']}/250")
+    assert all_row[3].startswith(f"**{totals['legacy']}/250")
