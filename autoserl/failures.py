@@ -117,10 +117,12 @@ def tally(rows: Sequence[dict[str, str]], step: int | None = None,
         median_force=statistics.median(forces) if forces else None)
 
 
-def read_failures(path: str | Path,
-                  criteria: FailureCriteria = FailureCriteria()) -> list[FailureTally]:
-    """One :class:`FailureTally` per evaluation of a run directory's ``eval_episodes.csv``, or
-    of an episode table file (a replay's, which gives one tally with ``step`` ``None``)."""
+def episode_groups(path: str | Path, required: Sequence[str] = REQUIRED_COLUMNS
+                   ) -> list[tuple[int | None, list[dict[str, str]]]]:
+    """The per-episode rows of a run directory's ``eval_episodes.csv``, or of an episode table,
+    by evaluation step: ``(step, rows)`` per evaluation, or one group with step ``None`` for a
+    replay's table (it holds one evaluation and no step). ``required``: the columns the caller
+    reads, named in the error when the table lacks them."""
     path = Path(path)
     table = path / "eval_episodes.csv" if path.is_dir() else path
     if not table.is_file():
@@ -131,7 +133,7 @@ def read_failures(path: str | Path,
                 f"{path} --index K --episodes-csv TABLE.csv` and pass TABLE.csv instead")
         raise ValueError(f"{path}: no such run directory or episode table")
     rows = read_rows(table)
-    missing = [c for c in REQUIRED_COLUMNS if rows and c not in rows[0]]
+    missing = [c for c in required if rows and c not in rows[0]]
     if missing:
         raise ValueError(f"{table} lacks the column(s) {', '.join(missing)}: pass an "
                          f"eval_episodes.csv or a table written by `autoserl eval "
@@ -139,11 +141,18 @@ def read_failures(path: str | Path,
     if not rows:
         return []
     if "step" not in rows[0]:
-        return [tally(rows, None, criteria)]
+        return [(None, rows)]
     steps: dict[int, list[dict[str, str]]] = {}
     for row in rows:
         steps.setdefault(int(row["step"]), []).append(row)
-    return [tally(group, step, criteria) for step, group in steps.items()]
+    return list(steps.items())
+
+
+def read_failures(path: str | Path,
+                  criteria: FailureCriteria = FailureCriteria()) -> list[FailureTally]:
+    """One :class:`FailureTally` per evaluation of a run directory's ``eval_episodes.csv``, or
+    of an episode table file (a replay's, which gives one tally with ``step`` ``None``)."""
+    return [tally(rows, step, criteria) for step, rows in episode_groups(path)]
 
 
 @dataclass

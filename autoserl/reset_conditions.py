@@ -27,7 +27,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from scipy.stats import mannwhitneyu
 
-from autoserl.plots import read_rows, read_run_config
+from autoserl.failures import episode_groups
+from autoserl.plots import read_run_config
 from autoserl.tables import table_lines
 
 __all__ = ["MIN_EACH", "ConditionContrast", "ResetCondition", "ResetContrast", "contrast",
@@ -207,24 +208,6 @@ class ResetContrast:
                 "contrasts": [asdict(c) for c in self.contrasts]}
 
 
-def _episode_groups(path: Path) -> list[tuple[int | None, list[dict[str, str]]]]:
-    """A run directory's ``eval_episodes.csv`` (or an episode table) by evaluation step."""
-    table = path / "eval_episodes.csv" if path.is_dir() else path
-    if not table.is_file():
-        raise ValueError(f"{table}: no such episode table; pass a run directory with an "
-                         f"eval_episodes.csv or a table written by `autoserl eval "
-                         f"--episodes-csv`")
-    rows = read_rows(table)
-    if rows and not {"seed", "success"} <= set(rows[0]):
-        raise ValueError(f"{table} lacks the seed and success columns of an episode table")
-    if rows and "step" not in rows[0]:
-        return [(None, rows)]
-    groups: dict[int, list[dict[str, str]]] = {}
-    for row in rows:
-        groups.setdefault(int(row["step"]), []).append(row)
-    return list(groups.items())
-
-
 def _run_env_factory() -> Callable[[dict], Any]:
     """Build (once per distinct cell) the env a run config describes, in state mode: the
     resets' draws do not depend on rendering."""
@@ -268,7 +251,7 @@ class _Episodes:
 def _episodes(source: Path, env_of: Callable[[dict], Any], min_each: int) -> _Episodes:
     config = read_run_config(source if source.is_dir() else source.parent)
     out = _Episodes(source.name, config.get("task"), [], [], [])
-    for step, rows in _episode_groups(source):
+    for step, rows in episode_groups(source, ("seed", "success")):
         won = [bool(int(r["success"])) for r in rows]
         if sum(won) < min_each or len(won) - sum(won) < min_each:
             continue
