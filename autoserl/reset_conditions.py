@@ -32,7 +32,7 @@ from autoserl.plots import read_run_config
 from autoserl.tables import table_lines
 
 __all__ = ["MIN_EACH", "ConditionContrast", "ResetCondition", "ResetContrast", "contrast",
-           "matrix_lines", "reset_conditions", "reset_contrasts", "run_reset_contrast"]
+           "matrix_lines", "reset_conditions", "reset_contrasts"]
 
 #: an evaluation contributes its episodes when it has at least this many wins and failures
 MIN_EACH = 5
@@ -290,12 +290,6 @@ def reset_contrasts(sources: Sequence[str | Path], min_each: int = MIN_EACH
         success=[s for e in each for s in e.success],
         evaluations=[v for e in each for v in e.evaluations])
     return [e.contrast(min_each) for e in each], pooled.contrast(min_each)
-
-
-def run_reset_contrast(sources: Sequence[str | Path],
-                       min_each: int = MIN_EACH) -> ResetContrast:
-    """The pooled contrast of :func:`reset_contrasts`."""
-    return reset_contrasts(sources, min_each)[1]
 
 
 def matrix_lines(contrasts: Sequence[ResetContrast], markdown: bool = False) -> list[str]:

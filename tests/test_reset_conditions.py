@@ -22,7 +22,6 @@ from autoserl.reset_conditions import (
     matrix_lines,
     reset_conditions,
     reset_contrasts,
-    run_reset_contrast,
 )
 from autoserl.trainer import EVAL_EPISODE_FIELDS
 from benchmark.envs import make_env, make_eval_env
@@ -149,7 +148,7 @@ def test_a_contrast_names_input_it_cannot_use():
     with pytest.raises(ValueError, match="all won"):
         contrast(conditions, [True] * 4)
     with pytest.raises(ValueError, match="min_each must be at least 1"):
-        run_reset_contrast([USB_RUN], min_each=0)
+        reset_contrasts([USB_RUN], min_each=0)
 
 
 def _episode_row(step: int, evaluation: int, episode: int, seed: int, success: bool) -> dict:
