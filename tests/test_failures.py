@@ -180,6 +180,25 @@ def test_the_other_cell_rows_are_counted_from_the_replays(seed, trained, step, r
     assert row.replace("| replay |", f"| {seed} | {trained} | {step} |") in page, row
 
 
+@pytest.mark.parametrize("task, seed", [("plug", 40), ("plug", 44), ("usb", 50), ("usb", 51),
+                                        ("usb", 52), ("usb", 53)])
+def test_the_legacy_pages_count_their_default_cell_replays(task, seed):
+    # docs/results/{plug,usb}_legacy_lterm50: a checkpoint trained in DESIGN.md's cell, replayed
+    # on its step-5,000 resets with every imperfection on; the table counts both ways of flipping
+    page_dir = RESULTS.parent / f"{task}_legacy_lterm50"
+    run = page_dir / f"{task}_seed{seed}_avx512_5000_legacy_lterm50"
+    own = [r for r in read_rows(run / "eval_episodes.csv") if int(r["evaluation"]) == 4]
+    other = read_rows(page_dir / "replays" / f"{task}_seed{seed}_index4_default_cell.csv")
+    assert int(own[0]["step"]) == 5000 and len(own) == len(other) == 50
+    assert [r["seed"] for r in own] == [r["seed"] for r in other]  # the same resets
+    mine = [int(r["success"]) for r in own]
+    theirs = [int(r["success"]) for r in other]
+    lost = sum(a and not b for a, b in zip(mine, theirs))
+    gained = sum(b and not a for a, b in zip(mine, theirs))
+    assert (f"| {seed} | {sum(mine)}/50 | {sum(theirs)}/50 | {lost} | {gained} |"
+            in (page_dir / "README.md").read_text())
+
+
 @pytest.mark.parametrize("seed, pcm, quoted", [
     (52, "on", "| seed 52, step 5,000 | on (as trained) | 22/50 (the run's own evaluation: 22/50) "
                "| 12 (7.9–15.9 mm) | 7 | 15.90 mm |"),
