@@ -138,6 +138,17 @@ def test_the_no_clutter_page_quotes_each_runs_rows_and_its_drawn_replay(seed):
         assert f"| {seed} {row}" in page, row
 
 
+def _replayed_outcomes(run: Path, index: int, step: int,
+                       replay: Path) -> tuple[list[int], list[int]]:
+    """The successes of a run's ``index``-th evaluation (at ``step``) and of its replay, after
+    checking the replay played the same 50 resets in the same order."""
+    own = [r for r in read_rows(run / "eval_episodes.csv") if int(r["evaluation"]) == index]
+    other = read_rows(replay)
+    assert int(own[0]["step"]) == step and len(own) == len(other) == 50
+    assert [r["seed"] for r in own] == [r["seed"] for r in other]  # the same resets
+    return [int(r["success"]) for r in own], [int(r["success"]) for r in other]
+
+
 # docs/results/noclutter_lterm10_critics10_updates8, "The same checkpoints in the other cell":
 # (seed, trained, step, run directory, evaluation index, replay in the other cell)
 _OTHER_CELL = [
@@ -166,12 +177,7 @@ def test_the_other_cell_rows_are_counted_from_the_replays(seed, trained, step, r
     page_dir = RESULTS.parent / "noclutter_lterm10_critics10_updates8"
     page = (page_dir / "README.md").read_text()
     run = page_dir / run_name
-    own = [r for r in read_rows(run / "eval_episodes.csv") if int(r["evaluation"]) == index]
-    other = read_rows(run / replay)
-    assert int(own[0]["step"]) == step and len(own) == len(other) == 50
-    assert [r["seed"] for r in own] == [r["seed"] for r in other]  # the same resets
-    mine = [int(r["success"]) for r in own]
-    theirs = [int(r["success"]) for r in other]
+    mine, theirs = _replayed_outcomes(run, index, step, run / replay)
     both = sum(a and b for a, b in zip(mine, theirs))
     cell = "with it" if trained == "without the hub" else "without it"
     assert (f"| {seed} | {trained} | {step:,} | {sum(mine)}/50 | {sum(theirs)}/50 {cell} | {both} "
@@ -187,12 +193,8 @@ def test_the_legacy_pages_count_their_default_cell_replays(task, seed):
     # on its step-5,000 resets with every imperfection on; the table counts both ways of flipping
     page_dir = RESULTS.parent / f"{task}_legacy_lterm50"
     run = page_dir / f"{task}_seed{seed}_avx512_5000_legacy_lterm50"
-    own = [r for r in read_rows(run / "eval_episodes.csv") if int(r["evaluation"]) == 4]
-    other = read_rows(page_dir / "replays" / f"{task}_seed{seed}_index4_default_cell.csv")
-    assert int(own[0]["step"]) == 5000 and len(own) == len(other) == 50
-    assert [r["seed"] for r in own] == [r["seed"] for r in other]  # the same resets
-    mine = [int(r["success"]) for r in own]
-    theirs = [int(r["success"]) for r in other]
+    mine, theirs = _replayed_outcomes(
+        run, 4, 5000, page_dir / "replays" / f"{task}_seed{seed}_index4_default_cell.csv")
     lost = sum(a and not b for a, b in zip(mine, theirs))
     gained = sum(b and not a for a, b in zip(mine, theirs))
     assert (f"| {seed} | {sum(mine)}/50 | {sum(theirs)}/50 | {lost} | {gained} |"
