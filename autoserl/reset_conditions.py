@@ -24,8 +24,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
-from scipy.stats import mannwhitneyu
 
 from autoserl.failures import episode_groups
 from autoserl.plots import read_run_config
@@ -65,6 +63,8 @@ class ResetCondition:
 
 def _pose_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     """The angle (degrees) between two xyzw orientations."""
+    from scipy.spatial.transform import Rotation
+
     return float(np.degrees((Rotation.from_quat(a) * Rotation.from_quat(b).inv()).magnitude()))
 
 
@@ -78,6 +78,8 @@ def reset_conditions(env: Any, seeds: Iterable[int]) -> list[ResetCondition]:
     Raises:
         ValueError: an env without ``reset_pose`` and ``start_pose``.
     """
+    from scipy.spatial.transform import Rotation
+
     base = env.unwrapped
     if not (hasattr(base, "reset_pose") and hasattr(base, "start_pose")):
         raise ValueError(f"{type(base).__name__} does not expose reset_pose and start_pose: its "
@@ -148,6 +150,9 @@ def contrast(conditions: Sequence[ResetCondition],
     Raises:
         ValueError: lengths that differ, or no won or no failed episode.
     """
+    # scipy here, not at the top: the CLI imports MIN_EACH for its --resets-min-each default
+    from scipy.stats import mannwhitneyu
+
     if len(conditions) != len(success):
         raise ValueError(f"{len(conditions)} reset conditions for {len(success)} outcomes")
     won = np.asarray(success, dtype=bool)

@@ -39,6 +39,7 @@ from autoserl.intervention import InterventionConfig
 from autoserl.learner import SACConfig
 from autoserl.learner.spec import WRIST_CAMERAS
 from autoserl.plots import read_run_config
+from autoserl.reset_conditions import MIN_EACH
 from autoserl.trainer import TrainConfig, Trainer
 
 RUN_CONFIG = "run_config.json"
@@ -610,9 +611,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                          "episode's reset seed drawn again in the run's simulated cell (start "
                          "offset, grasp offset) per run and pooled, over the evaluations with "
                          "both outcomes; see autoserl.reset_conditions")
-    fa.add_argument("--resets-min-each", type=int, default=5, metavar="N",
-                    help="--resets uses the evaluations with at least N wins and N failures "
-                         "(default 5)")
+    fa.add_argument("--resets-min-each", type=int, default=MIN_EACH, metavar="N",
+                    help=f"--resets uses the evaluations with at least N wins and N failures "
+                         f"(default {MIN_EACH})")
     fa.add_argument("--resets-json", metavar="PATH",
                     help="write the --resets contrast as JSON (implies --resets)")
     fa.set_defaults(func=failures_command)
