@@ -186,8 +186,9 @@ def test_the_other_cell_rows_are_counted_from_the_replays(seed, trained, step, r
     assert row.replace("| replay |", f"| {seed} | {trained} | {step} |") in page, row
 
 
-@pytest.mark.parametrize("task, seed", [("plug", 40), ("plug", 44), ("usb", 50), ("usb", 51),
-                                        ("usb", 52), ("usb", 53)])
+@pytest.mark.parametrize("task, seed", [("plug", 40), ("plug", 41), ("plug", 42), ("plug", 43),
+                                        ("plug", 44), ("usb", 50), ("usb", 51), ("usb", 52),
+                                        ("usb", 53)])
 def test_the_legacy_pages_count_their_default_cell_replays(task, seed):
     # docs/results/{plug,usb}_legacy_lterm50: a checkpoint trained in DESIGN.md's cell, replayed
     # on its step-5,000 resets with every imperfection on; the table counts both ways of flipping
@@ -199,6 +200,32 @@ def test_the_legacy_pages_count_their_default_cell_replays(task, seed):
     gained = sum(b and not a for a, b in zip(mine, theirs))
     assert (f"| {seed} | {sum(mine)}/50 | {sum(theirs)}/50 | {lost} | {gained} |"
             in (page_dir / "README.md").read_text())
+
+
+@pytest.mark.parametrize("seed", [40, 41, 42, 43, 44])
+def test_the_plug_legacy_page_quotes_its_failures_and_deep_contacts(seed):
+    # docs/results/plug_legacy_lterm50: the last two evaluations' failures table (a subset of
+    # `autoserl failures`'s columns) and the >2 mm contacts of the step-5,000 evaluation and replay
+    page_dir = RESULTS.parent / "plug_legacy_lterm50"
+    page = (page_dir / "README.md").read_text()
+    run = page_dir / f"plug_seed{seed}_avx512_5000_legacy_lterm50"
+    for line in run_failures(run).lines(markdown=True)[-2:]:
+        step, failed, offset, near, _, clutter, still, _ = _cells_of(line)
+        assert (f"| {seed} | {int(step):,} | {failed.split(' of ')[0]} | {offset} | {near} "
+                f"| {clutter} | {still} |") in page, line
+
+    def deep(rows: list[dict]) -> str:
+        over = [r for r in rows if float(r["max_penetration"]) > PHANTOM_PENETRATION]
+        failed = sum(not int(r["success"]) for r in over)
+        return f"{len(over)} ({failed} / {sum(not int(r['success']) for r in rows)})"
+
+    own = [r for r in read_rows(run / "eval_episodes.csv") if int(r["evaluation"]) == 4]
+    replay = read_rows(page_dir / "replays" / f"plug_seed{seed}_index4_default_cell.csv")
+    assert f"| {seed} | {deep(own)} | {deep(replay)} |" in page
+
+
+def _cells_of(line: str) -> list[str]:
+    return [c.strip() for c in line.strip().strip("|").split("|")]
 
 
 @pytest.mark.parametrize("seed, pcm, quoted", [

@@ -310,11 +310,13 @@ SETTINGS_PAGES = {
         '(env_options –, env_options.imperfections "legacy"): 4 runs (seeds 50, 51, 52, 53)',
         "within 5000       0 of 4; best 43/50 (seed 51, step 5000)",
         "within 5000       0 of 4; best 37/50 (seed 52, step 5000)"]),
-    # plug trained and evaluated in the same cell, on the two seeds at 50/50 in the default one
-    "plug_legacy_lterm50": (4, [
-        '(env_options –, env_options.imperfections "legacy"): 2 runs (seeds 40, 44)',
-        "within 5000       0 of 2; best 43/50 (seed 40, step 4120)",
-        "within 5000       2 of 2; best 50/50 (seed 44, step 3151)"]),
+    # plug trained and evaluated in the same cell on seeds 40-44, beside their default-cell runs
+    "plug_legacy_lterm50": (13, [
+        '(env_options –, env_options.imperfections "legacy"): 5 runs (seeds 40, 41, 42, 43, 44)',
+        "within 5000       1 of 5; best 50/50 (seed 43, step 4014)",
+        "(env_options {}, env_options.imperfections –): 8 runs "
+        "(seeds 40, 41, 41, 42, 42, 43, 44, 44)",
+        "within 5000       3 of 8; best 50/50 (seed 44, step 3151)"]),
     # the state normalizer's floor at 0.001 beside the default 0.01, seeds 50 and 51
     "usb_nopcm_normfloor": (4, [
         "(sac.state_norm_min_std 0.001): 2 runs (seeds 50, 51)",
