@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from page_tables import table_cells  # tests/ is on sys.path
 
 from autoserl.centring import check_centring, default_indices
 from autoserl.commands.train import _trainer_at_checkpoint
@@ -170,7 +171,7 @@ def test_the_centring_page_quotes_its_checkpoints_numbers_and_scores():
     rows += later_rows
     scores, weaker, at_5000 = [], [], []
     for line in rows:
-        cells = [c.strip() for c in line.strip("|").split("|")]
+        cells = table_cells(line)
         page, run = cells[0].split("](../")[1].rstrip(")").split("/")
         step = int(cells[2].replace(",", ""))
         candidates = [results / "centring" / f"{page}__{run}@{step}.json",

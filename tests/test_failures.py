@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from page_tables import table_cells
 from test_evaluation import CoinEnv  # tests/ is on sys.path (pytest prepend import mode)
 
 from autoserl.atomic import atomic_write_csv
@@ -210,7 +211,7 @@ def test_the_plug_legacy_page_quotes_its_failures_and_deep_contacts(seed):
     page = (page_dir / "README.md").read_text()
     run = page_dir / f"plug_seed{seed}_avx512_5000_legacy_lterm50"
     for line in run_failures(run).lines(markdown=True)[-2:]:
-        step, failed, offset, near, _, clutter, still, _ = _cells_of(line)
+        step, failed, offset, near, _, clutter, still, _ = table_cells(line)
         assert (f"| {seed} | {int(step):,} | {failed.split(' of ')[0]} | {offset} | {near} "
                 f"| {clutter} | {still} |") in page, line
 
@@ -222,10 +223,6 @@ def test_the_plug_legacy_page_quotes_its_failures_and_deep_contacts(seed):
     own = [r for r in read_rows(run / "eval_episodes.csv") if int(r["evaluation"]) == 4]
     replay = read_rows(page_dir / "replays" / f"plug_seed{seed}_index4_default_cell.csv")
     assert f"| {seed} | {deep(own)} | {deep(replay)} |" in page
-
-
-def _cells_of(line: str) -> list[str]:
-    return [c.strip() for c in line.strip().strip("|").split("|")]
 
 
 @pytest.mark.parametrize("seed, pcm, quoted", [
@@ -242,7 +239,7 @@ def test_the_phantom_contacts_page_quotes_its_replay_tables(seed, pcm, quoted):
     rows = read_rows(page / f"usb_seed{seed}_offpath_eval4_pcm_{pcm}.csv")
     depth = [1000 * float(r["max_penetration"]) for r in rows]
     phantom = [r for r, d in zip(rows, depth) if d > 1000 * PHANTOM_PENETRATION]
-    cells = [c.strip() for c in quoted.strip("|").split("|")]
+    cells = table_cells(quoted)
     assert cells[2].startswith(f"{sum(r['success'] == '1' for r in rows)}/{len(rows)}")
     assert cells[3].startswith(str(len(phantom)))
     if phantom:

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from page_tables import table_cells  # tests/ is on sys.path
 
 from autoserl.atomic import atomic_write_csv
 from autoserl.plots import read_rows
@@ -221,10 +222,6 @@ PAGE_RECOMPUTED = {
 }
 
 
-def _cells(line: str) -> list[str]:
-    return [c.strip() for c in line.strip().strip("|").split("|")]
-
-
 def _smallest_other(contrasts: list[dict]) -> dict:
     return min((c for c in contrasts if c["name"] != "grasp rotation y"),
                key=lambda c: c["p_value"])
@@ -235,7 +232,7 @@ def test_the_failure_causes_page_quotes_each_runs_contrast_and_the_runs_logs():
     saved = {f: json.loads((PAGE / f"{f}.json").read_text())
              for f in ("usb", "plug", "usb_pcm", "usb_nohub", "usb_nopcm")}
     runs = {r["source"]: r for f in ("usb", "plug") for r in saved[f]["runs"]}
-    rows = [_cells(line) for line in text.splitlines() if line.startswith("| [`")]
+    rows = [table_cells(line) for line in text.splitlines() if line.startswith("| [`")]
     assert len(rows) == 30 and {c[0].split("`")[1] for c in rows} == set(runs)
     for cells in rows:
         name, page = cells[0].split("`")[1], cells[0].split("](../")[1].split("/")[0]
@@ -255,7 +252,7 @@ def test_the_failure_causes_page_quotes_each_runs_contrast_and_the_runs_logs():
     # the count of USB runs per draw at p < 0.05 and at the corrected level
     usb_runs = saved["usb"]["runs"]
     names = [c["name"] for c in usb_runs[0]["contrasts"]]
-    counted = {c[0]: c[1:] for c in map(_cells, text.splitlines()) if c[0] in names}
+    counted = {c[0]: c[1:] for c in map(table_cells, text.splitlines()) if c[0] in names}
     assert set(counted) == set(names)
     for draw in names:
         each = [next(c for c in r["contrasts"] if c["name"] == draw) for r in usb_runs]
@@ -263,8 +260,8 @@ def test_the_failure_causes_page_quotes_each_runs_contrast_and_the_runs_logs():
         assert counted[draw] == [str(len(low)), str(sum(c["p_value"] < 0.05 / 13 for c in each)),
                                  str(sum(c["p_fail_greater"] > 0.5 for c in low))]
     # the pooled rows
-    pooled = {c[0].split("`")[1].removesuffix(".json"): c for c in map(_cells, text.splitlines())
-              if c[0].endswith(".json`)")}
+    pooled = {c[0].split("`")[1].removesuffix(".json"): c
+              for c in map(table_cells, text.splitlines()) if c[0].endswith(".json`)")}
     assert set(pooled) == set(saved)
     for f, cells in pooled.items():
         d = saved[f]["pooled"]
@@ -321,7 +318,7 @@ def test_the_failure_causes_replays_are_the_runs_resets_and_the_page_counts_them
                   read_rows(RESULTS / "usb_nopcm_lterm50" / run / "eval_episodes.csv")
                   if r["step"] == "5000"}
         assert _outcomes(folder / "index4_default.csv") == logged
-    rows = {c[0]: c for c in map(_cells, text.splitlines()) if c[0] in REPLAYS}
+    rows = {c[0]: c for c in map(table_cells, text.splitlines()) if c[0] in REPLAYS}
     assert set(rows) == set(REPLAYS)
     for label, key in REPLAYS.items():
         for k, seed in enumerate(REPLAYED):
@@ -342,7 +339,8 @@ def test_the_failure_causes_replays_are_the_runs_resets_and_the_page_counts_them
     for r in read_rows(RESULTS / "usb_nopcm_lterm50" / REPLAYED[52] / "eval_episodes.csv"):
         evaluations.setdefault(int(r["evaluation"]), set()).add(int(r["seed"]))
     totals = {"default": 0, "no_grasp_variation": 0, "legacy": 0}
-    more = [c for c in map(_cells, text.splitlines()) if c[0][:1].isdigit() and "(step" in c[0]]
+    more = [c for c in map(table_cells, text.splitlines())
+            if c[0][:1].isdigit() and "(step" in c[0]]
     assert len(more) == 5
     for cells in more:
         index = int(cells[0].split()[0])
@@ -351,7 +349,7 @@ def test_the_failure_causes_replays_are_the_runs_resets_and_the_page_counts_them
             assert set(replay) == evaluations[index]  # that evaluation's 50 resets
             assert cell == f"{sum(replay.values())}/50"
             totals[name] += sum(replay.values())
-    all_row = next(c for c in map(_cells, text.splitlines()) if c[0] == "all 250")
+    all_row = next(c for c in map(table_cells, text.splitlines()) if c[0] == "all 250")
     assert all_row[1].startswith(f"**{totals['default']}/250")
     assert all_row[2].startswith(f"**{totals['no_grasp_variation']}/250")
     assert all_row[3].startswith(f"**{totals['legacy']}/250")
