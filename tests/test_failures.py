@@ -188,13 +188,14 @@ def test_the_other_cell_rows_are_counted_from_the_replays(seed, trained, step, r
 
 
 @pytest.mark.parametrize("task, seed", [("plug", 40), ("plug", 41), ("plug", 42), ("plug", 43),
-                                        ("plug", 44), ("usb", 50), ("usb", 51), ("usb", 52),
-                                        ("usb", 53)])
+                                        ("plug", 44), ("plug", 45), ("usb", 50), ("usb", 51),
+                                        ("usb", 52), ("usb", 53)])
 def test_the_legacy_pages_count_their_default_cell_replays(task, seed):
     # docs/results/{plug,usb}_legacy_lterm50: a checkpoint trained in DESIGN.md's cell, replayed
     # on its step-5,000 resets with every imperfection on; the table counts both ways of flipping
     page_dir = RESULTS.parent / f"{task}_legacy_lterm50"
-    run = page_dir / f"{task}_seed{seed}_avx512_5000_legacy_lterm50"
+    # the run's directory names the step it was trained to (5,000, or more where it went on)
+    (run,) = page_dir.glob(f"{task}_seed{seed}_avx512_*_legacy_lterm50")
     mine, theirs = _replayed_outcomes(
         run, 4, 5000, page_dir / "replays" / f"{task}_seed{seed}_index4_default_cell.csv")
     lost = sum(a and not b for a, b in zip(mine, theirs))
@@ -203,26 +204,34 @@ def test_the_legacy_pages_count_their_default_cell_replays(task, seed):
             in (page_dir / "README.md").read_text())
 
 
-@pytest.mark.parametrize("seed", [40, 41, 42, 43, 44])
-def test_the_plug_legacy_page_quotes_its_failures_and_deep_contacts(seed):
+PLUG_LEGACY = RESULTS.parent / "plug_legacy_lterm50"
+
+
+@pytest.mark.parametrize("label, run_name", [
+    *[(str(seed), f"plug_seed{seed}_avx512_5000_legacy_lterm50") for seed in range(40, 46)],
+    ("43 (SERL)", "serl1_plug_seed43_avx512_5000_legacy")])
+def test_the_plug_legacy_page_quotes_its_failures(label, run_name):
     # docs/results/plug_legacy_lterm50: the last two evaluations' failures table (a subset of
-    # `autoserl failures`'s columns) and the >2 mm contacts of the step-5,000 evaluation and replay
-    page_dir = RESULTS.parent / "plug_legacy_lterm50"
-    page = (page_dir / "README.md").read_text()
-    run = page_dir / f"plug_seed{seed}_avx512_5000_legacy_lterm50"
-    for line in run_failures(run).lines(markdown=True)[-2:]:
+    # `autoserl failures`'s columns), the AutoSERL runs and the SERL run of seed 43
+    page = (PLUG_LEGACY / "README.md").read_text()
+    for line in run_failures(PLUG_LEGACY / run_name).lines(markdown=True)[-2:]:
         step, failed, offset, near, _, clutter, still, _ = table_cells(line)
-        assert (f"| {seed} | {int(step):,} | {failed.split(' of ')[0]} | {offset} | {near} "
+        assert (f"| {label} | {int(step):,} | {failed.split(' of ')[0]} | {offset} | {near} "
                 f"| {clutter} | {still} |") in page, line
 
+
+@pytest.mark.parametrize("seed", range(40, 46))
+def test_the_plug_legacy_page_quotes_its_deep_contacts(seed):
+    # the >2 mm contacts of the step-5,000 evaluation and of its replay in the default cell
     def deep(rows: list[dict]) -> str:
         over = [r for r in rows if float(r["max_penetration"]) > PHANTOM_PENETRATION]
         failed = sum(not int(r["success"]) for r in over)
         return f"{len(over)} ({failed} / {sum(not int(r['success']) for r in rows)})"
 
+    run = PLUG_LEGACY / f"plug_seed{seed}_avx512_5000_legacy_lterm50"
     own = [r for r in read_rows(run / "eval_episodes.csv") if int(r["evaluation"]) == 4]
-    replay = read_rows(page_dir / "replays" / f"plug_seed{seed}_index4_default_cell.csv")
-    assert f"| {seed} | {deep(own)} | {deep(replay)} |" in page
+    replay = read_rows(PLUG_LEGACY / "replays" / f"plug_seed{seed}_index4_default_cell.csv")
+    assert f"| {seed} | {deep(own)} | {deep(replay)} |" in (PLUG_LEGACY / "README.md").read_text()
 
 
 @pytest.mark.parametrize("seed, pcm, quoted", [

@@ -305,18 +305,24 @@ SETTINGS_PAGES = {
         "(physics.enable_pcm false): 4 runs (seeds 50, 51, 52, 53)",
         "within 5000       0 of 4; best 37/50 (seed 52, step 5000)",
         "full success      2 of 2 (at steps 7017, 9021)"]),
-    # USB trained and evaluated with only DESIGN.md's perturbations beside the default cell
+    # USB trained and evaluated with only DESIGN.md's perturbations beside the default cell;
+    # seeds 52 and 53 went on past 5,000 steps
     "usb_legacy_lterm50": (8, [
         '(env_options –, env_options.imperfections "legacy"): 4 runs (seeds 50, 51, 52, 53)',
+        "full success      2 of 4 (at steps 6006, 6040)",
         "within 5000       0 of 4; best 43/50 (seed 51, step 5000)",
         "within 5000       0 of 4; best 37/50 (seed 52, step 5000)"]),
-    # plug trained and evaluated in the same cell on seeds 40-44, beside their default-cell runs
-    "plug_legacy_lterm50": (13, [
-        '(env_options –, env_options.imperfections "legacy"): 5 runs (seeds 40, 41, 42, 43, 44)',
-        "within 5000       1 of 5; best 50/50 (seed 43, step 4014)",
-        "(env_options {}, env_options.imperfections –): 8 runs "
-        "(seeds 40, 41, 41, 42, 42, 43, 44, 44)",
-        "within 5000       3 of 8; best 50/50 (seed 44, step 3151)"]),
+    # plug trained and evaluated in the same cell on seeds 40-45, beside their default-cell runs
+    # and a SERL run (one demo, no interventions) of seed 43 in the same cell
+    "plug_legacy_lterm50": (16, [
+        '(env_options –, env_options.imperfections "legacy"): 6 runs '
+        "(seeds 40, 41, 42, 43, 44, 45)",
+        "within 5000       1 of 6; best 50/50 (seed 43, step 4014)",
+        "(env_options {}, env_options.imperfections –): 9 runs "
+        "(seeds 40, 41, 41, 42, 42, 43, 44, 44, 45)",
+        "within 5000       3 of 9; best 50/50 (seed 44, step 3151)",
+        "plug_insertion, serl: 1 run (seed 43)",
+        "within 5000       0 of 1; best 43/50 (seed 43, step 4045)"]),
     # the state normalizer's floor at 0.001 beside the default 0.01, seeds 50 and 51
     "usb_nopcm_normfloor": (4, [
         "(sac.state_norm_min_std 0.001): 2 runs (seeds 50, 51)",
