@@ -121,9 +121,14 @@ def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
 
 
 def quat_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle (rad, in ``[0, π]``) of the rotation taking ``a`` to ``b``."""
-    dot = np.abs(np.sum(np.asarray(a, np.float64) * np.asarray(b, np.float64), axis=-1))
-    return 2.0 * np.arccos(np.clip(dot, -1.0, 1.0))
+    """Angle (rad, in ``[0, π]``) of the rotation taking ``a`` to ``b``.
+
+    Read off the relative quaternion with ``atan2``, not as ``2·arccos(|a·b|)``: the arccos form
+    is ill-conditioned near 0, and on float32 quaternions (SAPIEN's poses) its error is as large as
+    the angle up to about 0.03°. ``atan2`` is scale-free, so unnormalized input is fine too.
+    """
+    rel = quat_multiply(quat_conjugate(a), b)
+    return 2.0 * np.arctan2(np.linalg.norm(rel[..., :3], axis=-1), np.abs(rel[..., 3]))
 
 
 # --- poses -------------------------------------------------------------------------------------

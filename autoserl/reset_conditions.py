@@ -27,6 +27,7 @@ import numpy as np
 
 from autoserl.failures import episode_groups
 from autoserl.plots import read_run_config
+from autoserl.pose import quat_to_rotvec, rotation_distance
 from autoserl.tables import table_lines
 
 __all__ = ["MIN_EACH", "ConditionContrast", "ResetCondition", "ResetContrast", "contrast",
@@ -61,13 +62,6 @@ class ResetCondition:
     grasp_rotation_deg: tuple[float, float, float] | None
 
 
-def _pose_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
-    """The angle (degrees) between two xyzw orientations."""
-    from scipy.spatial.transform import Rotation
-
-    return float(np.degrees((Rotation.from_quat(a) * Rotation.from_quat(b).inv()).magnitude()))
-
-
 def reset_conditions(env: Any, seeds: Iterable[int]) -> list[ResetCondition]:
     """Reset ``env`` with each seed and read back what it drew (see :class:`ResetCondition`).
 
@@ -78,8 +72,6 @@ def reset_conditions(env: Any, seeds: Iterable[int]) -> list[ResetCondition]:
     Raises:
         ValueError: an env without ``reset_pose`` and ``start_pose``.
     """
-    from scipy.spatial.transform import Rotation
-
     base = env.unwrapped
     if not (hasattr(base, "reset_pose") and hasattr(base, "start_pose")):
         raise ValueError(f"{type(base).__name__} does not expose reset_pose and start_pose: its "
@@ -92,10 +84,10 @@ def reset_conditions(env: Any, seeds: Iterable[int]) -> list[ResetCondition]:
         out.append(ResetCondition(
             seed=int(seed),
             start_offset_mm=tuple(float(v) for v in (start[:3] - nominal[:3]) * 1e3),
-            start_rotation_deg=_pose_angle_deg(start[3:], nominal[3:]),
+            start_rotation_deg=float(np.degrees(rotation_distance(start, nominal))),
             grasp_offset_mm=None if grasp is None else tuple(float(v) for v in grasp[:3] * 1e3),
             grasp_rotation_deg=None if grasp is None else tuple(
-                float(v) for v in np.degrees(Rotation.from_quat(grasp[3:]).as_rotvec()))))
+                float(v) for v in np.degrees(quat_to_rotvec(grasp[3:])))))
     return out
 
 

@@ -91,6 +91,26 @@ def test_distances():
     assert rotation_distance(b, c) == pytest.approx(0.0, abs=1e-7)
 
 
+@pytest.mark.parametrize("degrees", [0.001, 0.01, 0.03, 0.1, 1.0, 90.0, 179.0])
+def test_rotation_distance_keeps_small_angles_on_float32_poses(degrees):
+    # SAPIEN's poses are float32; 2·arccos(|q_a·q_b|) read 0.001–0.03° as anything from 0 to twice
+    # the angle there (up to 0.037° off), which the reset-condition check and the blocked-move
+    # test (0.01 rad) cannot afford.
+    rng = np.random.default_rng(int(degrees * 1000))
+    a = Rotation.random(200, random_state=rng)
+    axes = rng.normal(size=(200, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    turn = Rotation.from_rotvec(axes * np.deg2rad(degrees))
+    qa = a.as_quat().astype(np.float32)
+    qb = (turn * a).as_quat().astype(np.float32)
+    expected = (Rotation.from_quat(qb) * Rotation.from_quat(qa).inv()).magnitude()
+    poses_a = np.concatenate([np.zeros((200, 3)), qa], axis=1)
+    poses_b = np.concatenate([np.zeros((200, 3)), qb], axis=1)
+    got = rotation_distance(poses_a, poses_b)
+    np.testing.assert_allclose(got, expected, rtol=0.0, atol=1e-6)
+    np.testing.assert_allclose(np.degrees(got), degrees, rtol=0.02, atol=1e-4)
+
+
 def test_slerp_matches_scipy_and_path_ends_at_goal():
     r = Rotation.random(2, random_state=1)
     ts = np.linspace(0, 1, 7)
