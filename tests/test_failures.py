@@ -187,9 +187,8 @@ def test_the_other_cell_rows_are_counted_from_the_replays(seed, trained, step, r
     assert row.replace("| replay |", f"| {seed} | {trained} | {step} |") in page, row
 
 
-@pytest.mark.parametrize("task, seed", [("plug", 40), ("plug", 41), ("plug", 42), ("plug", 43),
-                                        ("plug", 44), ("plug", 45), ("usb", 50), ("usb", 51),
-                                        ("usb", 52), ("usb", 53)])
+@pytest.mark.parametrize("task, seed", [*[("plug", seed) for seed in range(40, 47)],
+                                        *[("usb", seed) for seed in range(50, 54)]])
 def test_the_legacy_pages_count_their_default_cell_replays(task, seed):
     # docs/results/{plug,usb}_legacy_lterm50: a checkpoint trained in DESIGN.md's cell, replayed
     # on its step-5,000 resets with every imperfection on; the table counts both ways of flipping
@@ -205,14 +204,15 @@ def test_the_legacy_pages_count_their_default_cell_replays(task, seed):
 
 
 PLUG_LEGACY = RESULTS.parent / "plug_legacy_lterm50"
+SERL_SEEDS = (40, 43, 45, 46)  # the page's SERL runs with the one demo
 
 
 @pytest.mark.parametrize("label, run_name", [
-    *[(str(seed), f"plug_seed{seed}_avx512_5000_legacy_lterm50") for seed in range(40, 46)],
-    ("43 (SERL)", "serl1_plug_seed43_avx512_5000_legacy")])
+    *[(str(seed), f"plug_seed{seed}_avx512_5000_legacy_lterm50") for seed in range(40, 47)],
+    *[(f"{seed} (SERL)", f"serl1_plug_seed{seed}_avx512_5000_legacy") for seed in SERL_SEEDS]])
 def test_the_plug_legacy_page_quotes_its_failures(label, run_name):
     # docs/results/plug_legacy_lterm50: the last two evaluations' failures table (a subset of
-    # `autoserl failures`'s columns), the AutoSERL runs and the SERL run of seed 43
+    # `autoserl failures`'s columns), the AutoSERL runs and the SERL runs
     page = (PLUG_LEGACY / "README.md").read_text()
     for line in run_failures(PLUG_LEGACY / run_name).lines(markdown=True)[-2:]:
         step, failed, offset, near, _, clutter, still, _ = table_cells(line)
@@ -220,7 +220,7 @@ def test_the_plug_legacy_page_quotes_its_failures(label, run_name):
                 f"| {clutter} | {still} |") in page, line
 
 
-@pytest.mark.parametrize("seed", range(40, 46))
+@pytest.mark.parametrize("seed", range(40, 47))
 def test_the_plug_legacy_page_quotes_its_deep_contacts(seed):
     # the >2 mm contacts of the step-5,000 evaluation and of its replay in the default cell
     def deep(rows: list[dict]) -> str:

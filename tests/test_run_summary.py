@@ -312,17 +312,18 @@ SETTINGS_PAGES = {
         "full success      2 of 4 (at steps 6006, 6040)",
         "within 5000       0 of 4; best 43/50 (seed 51, step 5000)",
         "within 5000       0 of 4; best 37/50 (seed 52, step 5000)"]),
-    # plug trained and evaluated in the same cell on seeds 40-45, beside their default-cell runs
-    # and a SERL run (one demo, no interventions) of seed 43 in the same cell
-    "plug_legacy_lterm50": (16, [
-        '(env_options –, env_options.imperfections "legacy"): 6 runs '
-        "(seeds 40, 41, 42, 43, 44, 45)",
-        "within 5000       1 of 6; best 50/50 (seed 43, step 4014)",
+    # plug trained and evaluated in the same cell on seeds 40-46, beside the default-cell runs of
+    # seeds 40-45 and SERL runs (one demo, no interventions) of seeds 40, 43, 45, 46 there
+    "plug_legacy_lterm50": (20, [
+        '(env_options –, env_options.imperfections "legacy"): 7 runs '
+        "(seeds 40, 41, 42, 43, 44, 45, 46)",
+        "within 5000       1 of 7; best 50/50 (seed 43, step 4014)",
         "(env_options {}, env_options.imperfections –): 9 runs "
         "(seeds 40, 41, 41, 42, 42, 43, 44, 44, 45)",
         "within 5000       3 of 9; best 50/50 (seed 44, step 3151)",
-        "plug_insertion, serl: 1 run (seed 43)",
-        "within 5000       0 of 1; best 43/50 (seed 43, step 4045)"]),
+        "plug_insertion, serl: 4 runs (seeds 40, 43, 45, 46)",
+        "full success      2 of 4 (at steps 4059, 5000)",
+        "within 5000       2 of 4; best 50/50 (seed 45, step 4059)"]),
     # the state normalizer's floor at 0.001 beside the default 0.01, seeds 50 and 51
     "usb_nopcm_normfloor": (4, [
         "(sac.state_norm_min_std 0.001): 2 runs (seeds 50, 51)",
