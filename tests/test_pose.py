@@ -93,9 +93,9 @@ def test_distances():
 
 @pytest.mark.parametrize("degrees", [0.001, 0.01, 0.03, 0.1, 1.0, 90.0, 179.0])
 def test_rotation_distance_keeps_small_angles_on_float32_poses(degrees):
-    # SAPIEN's poses are float32; 2·arccos(|q_a·q_b|) read 0.001–0.03° as anything from 0 to twice
-    # the angle there (up to 0.037° off), which the reset-condition check and the blocked-move
-    # test (0.01 rad) cannot afford.
+    # SAPIEN's poses are float32; 2·arccos(|q_a·q_b|) read 0.001–0.03° turns as anything from 0
+    # to about twice the angle (up to 0.037° off), and the reset-condition readback reported a 0°
+    # start rotation for reset seed 110 with it.
     rng = np.random.default_rng(int(degrees * 1000))
     a = Rotation.random(200, random_state=rng)
     axes = rng.normal(size=(200, 3))
