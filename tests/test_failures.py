@@ -187,7 +187,12 @@ def test_the_other_cell_rows_are_counted_from_the_replays(seed, trained, step, r
     assert row.replace("| replay |", f"| {seed} | {trained} | {step} |") in page, row
 
 
-@pytest.mark.parametrize("task, seed", [*[("plug", seed) for seed in range(40, 47)],
+PLUG_LEGACY = RESULTS.parent / "plug_legacy_lterm50"
+PLUG_LEGACY_SEEDS = range(40, 47)  # the page's AutoSERL runs in DESIGN.md's cell
+SERL_SEEDS = (40, 43, 45, 46)  # the page's SERL runs with the one demo
+
+
+@pytest.mark.parametrize("task, seed", [*[("plug", seed) for seed in PLUG_LEGACY_SEEDS],
                                         *[("usb", seed) for seed in range(50, 54)]])
 def test_the_legacy_pages_count_their_default_cell_replays(task, seed):
     # docs/results/{plug,usb}_legacy_lterm50: a checkpoint trained in DESIGN.md's cell, replayed
@@ -203,12 +208,8 @@ def test_the_legacy_pages_count_their_default_cell_replays(task, seed):
             in (page_dir / "README.md").read_text())
 
 
-PLUG_LEGACY = RESULTS.parent / "plug_legacy_lterm50"
-SERL_SEEDS = (40, 43, 45, 46)  # the page's SERL runs with the one demo
-
-
 @pytest.mark.parametrize("label, run_name", [
-    *[(str(seed), f"plug_seed{seed}_avx512_5000_legacy_lterm50") for seed in range(40, 47)],
+    *[(str(seed), f"plug_seed{seed}_avx512_5000_legacy_lterm50") for seed in PLUG_LEGACY_SEEDS],
     *[(f"{seed} (SERL)", f"serl1_plug_seed{seed}_avx512_5000_legacy") for seed in SERL_SEEDS]])
 def test_the_plug_legacy_page_quotes_its_failures(label, run_name):
     # docs/results/plug_legacy_lterm50: the last two evaluations' failures table (a subset of
@@ -220,7 +221,7 @@ def test_the_plug_legacy_page_quotes_its_failures(label, run_name):
                 f"| {clutter} | {still} |") in page, line
 
 
-@pytest.mark.parametrize("seed", range(40, 47))
+@pytest.mark.parametrize("seed", PLUG_LEGACY_SEEDS)
 def test_the_plug_legacy_page_quotes_its_deep_contacts(seed):
     # the >2 mm contacts of the step-5,000 evaluation and of its replay in the default cell
     def deep(rows: list[dict]) -> str:
