@@ -55,7 +55,7 @@ class Learner(Protocol):
     def start(self) -> None: ...
 
     def on_transition(self, obs, executed, reward, next_obs, terminated, truncated,
-                      intervened: bool) -> None: ...
+                      to_demo_buffer: bool) -> None: ...
 
     def after_env_step(self) -> None: ...
 
@@ -191,7 +191,7 @@ class ThreadLearner:
         self.loop.env_steps = self.trainer.step
         self.loop.start()
 
-    def on_transition(self, *transition, intervened: bool) -> None:
+    def on_transition(self, *transition, to_demo_buffer: bool) -> None:
         pass  # the buffers are shared: the trainer has stored it already
 
     def after_env_step(self) -> None:

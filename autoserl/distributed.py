@@ -117,11 +117,12 @@ class LearnerServer:
 
     def add(self, transitions: list[tuple], env_steps: int) -> int:
         """Append transitions ``(obs, action, reward, next_obs, terminated, truncated,
-        intervened)``: all to the replay buffer, intervened ones to the demo buffer too."""
+        to_demo_buffer)``: all to the replay buffer, those flagged (intervention steps) to the
+        demo buffer too."""
         with self.buffer_lock:
-            for obs, action, reward, next_obs, terminated, truncated, intervened in transitions:
+            for obs, action, reward, next_obs, terminated, truncated, to_demo in transitions:
                 self.replay_buffer.add(obs, action, reward, next_obs, terminated, truncated)
-                if intervened:
+                if to_demo:
                     self.demo_buffer.add(obs, action, reward, next_obs, terminated, truncated)
         self.received += len(transitions)
         self.loop.advance(env_steps)
@@ -264,9 +265,9 @@ class RayLearner:
         log.info("learner process %d on %s", self.learner_pid, device)
 
     def on_transition(self, obs, executed, reward, next_obs, terminated, truncated,
-                      intervened: bool) -> None:
+                      to_demo_buffer: bool) -> None:
         self._pending.append((obs, np.asarray(executed, dtype=np.float32), float(reward),
-                              next_obs, bool(terminated), bool(truncated), bool(intervened)))
+                              next_obs, bool(terminated), bool(truncated), bool(to_demo_buffer)))
 
     def _flush(self) -> None:
         if self._pending:

@@ -286,6 +286,7 @@ class Trainer:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.base_env = env
         self.controller: AutoIntervention | None = None
+        self._interventions_to_demo = interventions is not None and interventions.demo_buffer
         if interventions is not None:
             self.controller = AutoIntervention(self.demos[0], interventions, planner=planner)
             self.env = InterventionWrapper(env, self.controller)
@@ -444,13 +445,14 @@ class Trainer:
                 segments.observe(info)
                 executed = info.get("intervene_action", action)
                 intervened = info.get("intervention", "none") != "none"
-                self._store(obs, executed, reward, next_obs, terminated, truncated, intervened)
+                to_demo = intervened and self._interventions_to_demo
+                self._store(obs, executed, reward, next_obs, terminated, truncated, to_demo)
                 ep_return += float(reward)
                 ep_len += 1
                 logs.env_step(self.step, self.episode + 1, ep_len, reward, next_obs, info)
                 if learner is not None:
                     learner.on_transition(obs, executed, reward, next_obs, terminated,
-                                          truncated, intervened=intervened)
+                                          truncated, to_demo_buffer=to_demo)
                     learner.after_env_step()
                     metrics = learner.metrics
                 elif self.step > cfg.learning_starts:
@@ -505,11 +507,12 @@ class Trainer:
         return None
 
     def _store(self, obs, executed, reward, next_obs, terminated, truncated,
-               intervened: bool) -> None:
-        """Policy steps go to the replay buffer; intervention steps to both (DESIGN.md)."""
+               to_demo_buffer: bool) -> None:
+        """Every step goes to the replay buffer; intervention steps to the demo buffer too
+        (DESIGN.md), unless ``InterventionConfig.demo_buffer`` is off."""
         with self._buffer_lock:
             self.replay_buffer.add(obs, executed, reward, next_obs, terminated, truncated)
-            if intervened:
+            if to_demo_buffer:
                 self.demo_buffer.add(obs, executed, reward, next_obs, terminated, truncated)
         self.step += 1
 

@@ -124,6 +124,32 @@ def test_intervention_transitions_go_to_both_buffers(tmp_path):
     assert evaluation_points(rows) == [(1000, 5.0, "1/20"), (4800, 32.0, "16/50")]
 
 
+def test_intervention_steps_kept_out_of_the_demo_buffer_go_to_the_replay_buffer(tmp_path):
+    # the ablation: the same collection run, intervention steps to the replay buffer only
+    both = small_trainer(tmp_path / "both", 700, learning_starts=10_000)
+    both.run()
+    apart = small_trainer(tmp_path / "apart", 700, learning_starts=10_000,
+                          interventions=InterventionConfig(demo_buffer=False))
+    apart.run()
+    episodes = read_csv(tmp_path / "apart" / "episodes.csv")
+    assert sum(int(e["intervention_steps"]) for e in episodes) > 0  # they did intervene
+    assert apart.demo_buffer.size == len(record_demo())
+    np.testing.assert_array_equal(apart.demo_buffer._actions[:apart.demo_buffer.size],
+                                  both.demo_buffer._actions[:len(record_demo())])
+    # nothing else changes: with no updates, both runs collect the same steps
+    assert apart.replay_buffer.size == both.replay_buffer.size == 700
+    np.testing.assert_array_equal(apart.replay_buffer._actions[:700],
+                                  both.replay_buffer._actions[:700])
+    # the command line reaches it, and the run config records it
+    from autoserl.cli import build_parser
+    from autoserl.commands.train import _run_config
+
+    config = _run_config(build_parser().parse_args([
+        "train", "--task", "kinematic_insertion", "--run-dir", str(tmp_path / "cli"),
+        "--no-iv-demo-buffer"]))
+    assert config["interventions"]["demo_buffer"] is False
+
+
 def test_truncation_is_not_terminal(tmp_path):
     trainer = small_trainer(tmp_path, 300, interventions=None, learning_starts=10_000)
     trainer.run()

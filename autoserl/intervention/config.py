@@ -38,6 +38,11 @@ class InterventionConfig:
         max_settle_steps: see ``recovery_settle``.
         plan_retry_steps: after a failed plan for a window move, steps before the window may
             plan again (a planner that finds no path spends its whole time budget each try).
+        demo_buffer: store intervention steps in the demo buffer as well as the replay buffer
+            (DESIGN.md; HIL-SERL does so with a human's corrections). Off: the replay buffer
+            only, an ablation the paper does not run. The automatic interventions lead the
+            robot toward the demo and never earn the reward themselves, so their steps thin out
+            the demonstration's rewarded transition in the demo half of every batch.
     """
 
     th1: float = 0.005
@@ -54,6 +59,7 @@ class InterventionConfig:
     recovery_settle: float = 0.0005
     max_settle_steps: int = 10
     plan_retry_steps: int = 10
+    demo_buffer: bool = True
 
     def __post_init__(self) -> None:
         for name in ("th1", "th2", "blocked_translation", "blocked_rotation", "recovery_settle"):
