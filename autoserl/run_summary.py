@@ -202,12 +202,16 @@ class Totals:
     runs: list[RunSummary]
     settings: dict[str, str] = field(default_factory=dict)
 
+    @property
+    def label(self) -> str:
+        """The task, the method and the settings that set this group apart."""
+        apart = ", ".join(f"{k} {v}" for k, v in self.settings.items())
+        return f"{self.task}, {self.method}{f' ({apart})' if apart else ''}"
+
     def lines(self) -> list[str]:
         n = len(self.runs)
         seeds = ", ".join("?" if r.seed is None else str(r.seed) for r in self.runs)
-        apart = ", ".join(f"{k} {v}" for k, v in self.settings.items())
-        out = [f"{self.task}, {self.method}{f' ({apart})' if apart else ''}: {n} "
-               f"run{'s' * (n != 1)} (seed{'s' * (n != 1)} {seeds})"]
+        out = [f"{self.label}: {n} run{'s' * (n != 1)} (seed{'s' * (n != 1)} {seeds})"]
         full = sorted(r.first_full.step for r in self.runs if r.first_full is not None)
         steps = (f" (at step{'s' * (len(full) != 1)} {', '.join(map(str, full))})"
                  if full else "")

@@ -367,6 +367,7 @@ def plot_curves(args: argparse.Namespace) -> int:
 
 
 def summary_command(args: argparse.Namespace) -> int:
+    from autoserl.run_pairs import paired_lines
     from autoserl.run_summary import summarize_run, totals_lines
 
     summaries = [summarize_run(run_dir, hold=args.hold, budget=args.budget)
@@ -375,6 +376,9 @@ def summary_command(args: argparse.Namespace) -> int:
         print("\n".join(summary.lines()))
     if len(summaries) > 1:
         print("\n".join(totals_lines(summaries)))
+        paired = paired_lines(summaries)
+        if paired:
+            print("\n".join(paired))
     if args.json:
         Path(args.json).write_text(json.dumps([s.to_dict() for s in summaries], indent=2))
     return 0
@@ -572,7 +576,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=("Reads each run directory's CSV logs and prints its evaluations, the first "
                      "full success, whether every later evaluation kept --hold, when "
                      "intervention termination fired and the training episodes won after it; "
-                     "for several runs, how many of each task and method did each. "
+                     "for several runs, how many of each task and method did each, and for "
+                     "two groups of one task that share seeds, which was ahead seed by seed "
+                     "(with a sign test). "
                      "See autoserl.run_summary."))
     su.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
                     help="run directories written by `autoserl train` (or `autoserl-bench run`)")

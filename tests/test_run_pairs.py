@@ -1,0 +1,86 @@
+"""``autoserl summary``'s seed-by-seed comparison of two groups of runs, read against the run
+directories of docs/results/plug_legacy_lterm50 (AutoSERL and SERL with one demo on shared
+seeds, and the default cell's AutoSERL runs, some seeds run twice)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from autoserl.run_pairs import paired_groups, paired_lines, sign_test
+from autoserl.run_summary import summarize_run
+
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "results" / "plug_legacy_lterm50"
+BIN = Path(sys.executable).parent
+
+
+@pytest.mark.parametrize(("ahead", "behind", "p"), [
+    (0, 0, 1.0), (1, 0, 1.0), (3, 1, 0.625), (1, 3, 0.625), (4, 0, 0.125), (6, 1, 0.125),
+    (7, 0, 0.015625), (5, 5, 1.0), (9, 1, 0.021484375)])
+def test_sign_test_is_the_exact_two_sided_binomial(ahead, behind, p):
+    assert sign_test(ahead, behind) == pytest.approx(p, abs=1e-12)
+
+
+def test_sign_test_rejects_negative_counts():
+    with pytest.raises(ValueError, match="non-negative"):
+        sign_test(-1, 2)
+
+
+def _runs(*names: str) -> list:
+    return [summarize_run(PAGE / name, budget=5000) for name in names]
+
+
+def test_autoserl_and_serl_on_shared_seeds_are_paired_and_counted():
+    runs = _runs(*(f"plug_seed{s}_avx512_5000_legacy_lterm50" for s in (40, 41, 43)),
+                 *(f"serl1_plug_seed{s}_avx512_5000_legacy" for s in (40, 43, 45)))
+    [paired] = paired_groups(runs)
+    assert (paired.a.method, paired.b.method) == ("autoserl", "serl")
+    # seed 41 has no SERL run and seed 45 no AutoSERL run here: only 40 and 43 pair
+    assert [p.seed for p in paired.pairs] == [40, 43]
+    assert [p.ahead for p in paired.pairs] == ["B", "A"]
+    # a SERL run records no interventions block: one difference, not one per l_term, th1, ...
+    assert paired.differs == ["interventions", "method"]
+    lines = paired_lines(runs)
+    assert "  seed 40           A 43/50 (step 4120) · B 50/50 (step 5000) · B" in lines
+    assert "  ahead             A on 1 (seed 43), B on 1 (seed 40), level on 0" in lines
+    assert "  sign test         p = 1 (two-sided, over the 2 seeds not level)" in lines
+    assert "  mean best         A 46.5/50 · B 46.5/50" in lines
+
+
+def test_a_seed_run_twice_in_a_group_is_left_out_and_named():
+    default = PAGE.parent / "critics10_updates8"
+    runs = _runs("plug_seed41_avx512_5000_legacy_lterm50", "plug_seed43_avx512_5000_legacy_lterm50")
+    runs += [summarize_run(default / name, budget=5000)
+             for name in ("plug_seed41_7000", "plug_seed41_avx512_8000", "plug_seed43_avx512_8000")]
+    [paired] = paired_groups(runs)
+    assert paired.differs == ["env_options", "env_options.imperfections"]
+    assert [p.seed for p in paired.pairs] == [43] and paired.repeated == [41]
+    assert paired.lines()[-1] == "  left out          seed 41 (run more than once in a group)"
+
+
+def test_runs_of_one_group_only_print_no_pairs():
+    runs = _runs("plug_seed40_avx512_5000_legacy_lterm50", "plug_seed43_avx512_5000_legacy_lterm50")
+    assert paired_groups(runs) == [] and paired_lines(runs) == []
+
+
+def test_the_page_quotes_the_comparison_its_runs_give():
+    # the page's `autoserl summary` command, run in its folder, prints the paired block it quotes
+    page = (PAGE / "README.md").read_text()
+    words = page.split("`autoserl summary ")[1].split("`")[0].split()
+    assert words[-2:] == ["--budget", "5000"]
+    runs = _runs(*words[:-2])
+    block = "\n".join(paired_lines(runs))
+    assert f"```\n{block}\n```" in page
+    serl = next(p for p in paired_groups(runs) if p.b.method == "serl"
+                and "env_options.imperfections" not in p.differs)
+    assert [p.seed for p in serl.pairs] == sorted(r.seed for r in runs if r.method == "serl")
+
+
+def test_the_command_prints_the_paired_block():
+    out = subprocess.run(
+        [BIN / "autoserl", "summary", PAGE / "plug_seed45_avx512_5000_legacy_lterm50",
+         PAGE / "serl1_plug_seed45_avx512_5000_legacy", "--budget", "5000"],
+        capture_output=True, text=True, check=True).stdout
+    assert "paired by seed (best within 5000)" in out
+    assert "  seed 45           A 44/50 (step 5000) · B 50/50 (step 4059) · B" in out
