@@ -32,6 +32,7 @@ from typing import Any, Callable
 
 from autoserl import tasks
 from autoserl.atomic import atomic_write_csv
+from autoserl.config_docs import flag_help
 from autoserl.demo import Demonstration
 from autoserl.evaluation import EPISODE_COLUMNS, EVAL_POLICIES
 from autoserl.failures import NEAR_AXIS, STALLED_STEPS, WENT_IN
@@ -60,10 +61,11 @@ def _add_dataclass_args(parser: argparse.ArgumentParser, cls, prefix: str = "",
         flag = "--" + (prefix + f.name).replace("_", "-")
         if kind is None:
             group.add_argument(flag, dest=prefix + f.name, default=None,
-                               action=argparse.BooleanOptionalAction, help=f"default {f.default}")
+                               action=argparse.BooleanOptionalAction,
+                               help=flag_help(cls, f.name, f.default))
         else:  # an optional field (``int | None``) can be set, not unset: its default is None
             group.add_argument(flag, dest=prefix + f.name, type=kind, default=None,
-                               help=f"default {f.default}")
+                               help=flag_help(cls, f.name, f.default))
 
 
 def _overrides(args: argparse.Namespace, cls, prefix: str = "") -> dict:
