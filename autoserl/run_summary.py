@@ -1,7 +1,8 @@
 """What a training run came to, read from its CSV logs: the evaluations, the first full
 success (and, given an env-step budget, whether it came within it), whether the run held it
 afterwards, when intervention termination fired and how many training episodes the policy
-won after it.
+won after it, how many steps the interventions took (and whether they went to the demo buffer),
+and, from a ``steps.csv`` step log, who acted on the steps that earned the reward.
 
 These are the questions the issue's acceptance asks of every run (50/50 within a budget; once
 at 50/50, at or above 45/50 in every later evaluation), answered the same way for every run
@@ -66,6 +67,13 @@ class RunSummary:
     training_wins: int = 0
     episodes_after_termination: int = 0
     wins_after_termination: int = 0
+    #: training steps the interventions took, all and by kind (``episodes.csv``)
+    intervention_steps: int = 0
+    window_steps: int = 0
+    recovery_steps: int = 0
+    #: training steps that earned a reward, by who acted (``policy``, ``window``,
+    #: ``recovery``); ``None`` when the run kept no ``steps.csv`` (``--log-steps``)
+    rewarded_steps: dict[str, int] | None = None
     #: what the run was trained and judged with: ``run_config.json`` flattened to dotted keys
     #: (``interventions.l_term``) with JSON values, less :data:`NOT_SETTINGS`
     settings: dict[str, str] = field(default_factory=dict)
@@ -133,6 +141,15 @@ class RunSummary:
                        f"{self.episodes_after_termination} training episodes after it")
         elif self.method == "autoserl":
             out.append("  termination       not fired")
+        if self.method == "autoserl":
+            where = ("the demo buffer too" if self.settings.get("interventions.demo_buffer",
+                                                                  "true") == "true"
+                     else "the replay buffer only")
+            out.append(f"  interventions     {self.intervention_steps} steps (window "
+                       f"{self.window_steps}, recovery {self.recovery_steps}), to {where}")
+        if self.rewarded_steps is not None:
+            by = ", ".join(f"{actor} {n}" for actor, n in self.rewarded_steps.items())
+            out.append(f"  rewarded steps    {sum(self.rewarded_steps.values())} ({by})")
         return out
 
     def to_dict(self) -> dict:
@@ -179,6 +196,15 @@ def summarize_run(run_dir: str | Path, hold: float = 0.9,
             summary.first_full, summary.after_full = e, evals[i + 1:]
             break
     summary.training_episodes = len(episodes)
+    for name in ("intervention_steps", "window_steps", "recovery_steps"):
+        setattr(summary, name, sum(int(r.get(name) or 0) for r in episodes))
+    if (run_dir / "steps.csv").is_file():
+        rewarded = {"policy": 0, "window": 0, "recovery": 0}
+        for r in read_rows(run_dir / "steps.csv"):
+            if float(r["reward"]) > 0:
+                rewarded[r["actor"]] = rewarded.get(r["actor"], 0) + 1
+        summary.rewarded_steps = rewarded if summary.method == "autoserl" else {
+            "policy": rewarded["policy"]}
     summary.training_wins = sum(r["success"] == "1" for r in episodes)
     fired = termination_index(episodes)
     if fired is not None and summary.method == "autoserl":

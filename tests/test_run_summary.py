@@ -44,6 +44,40 @@ def test_serl_has_no_termination_line():
     assert not any("termination" in line for line in s.lines())
 
 
+LEGACY = RESULTS.parent / "plug_legacy_lterm50"
+
+
+def test_intervention_steps_and_who_earned_the_reward():
+    """Seed 46's episodes.csv and steps.csv: its interventions' steps by kind, where they were
+    stored, and that every rewarded step of training was the policy's own."""
+    s = summarize_run(LEGACY / "plug_seed46_avx512_5000_legacy_lterm50")
+    assert (s.intervention_steps, s.window_steps, s.recovery_steps) == (1221, 482, 739)
+    assert s.rewarded_steps == {"policy": 25, "window": 0, "recovery": 0}
+    assert sum(s.rewarded_steps.values()) == s.training_wins  # one reward per won episode
+    assert "  interventions     1221 steps (window 482, recovery 739), to the demo buffer too" \
+        in s.lines()
+    assert "  rewarded steps    25 (policy 25, window 0, recovery 0)" in s.lines()
+    serl = summarize_run(LEGACY / "serl1_plug_seed40_avx512_5000_legacy")
+    assert serl.intervention_steps == 0 and serl.rewarded_steps == {"policy": 20}
+    assert not any(line.startswith("  interventions") for line in serl.lines())
+
+
+def test_a_run_without_a_step_log_has_no_rewarded_line_and_the_ablation_is_named(tmp_path):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(RESULTS / "plug_seed40_8000", run)
+    assert not (run / "steps.csv").exists()
+    config = json.loads((run / "run_config.json").read_text())
+    config["interventions"]["demo_buffer"] = False
+    (run / "run_config.json").write_text(json.dumps(config))
+    s = summarize_run(run)
+    assert s.rewarded_steps is None
+    assert not any("rewarded" in line for line in s.lines())
+    line = next(line for line in s.lines() if line.startswith("  interventions"))
+    assert line.endswith(", to the replay buffer only") and s.intervention_steps > 0
+
+
 def _write(path: Path, rows: list[dict]) -> None:
     with open(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
