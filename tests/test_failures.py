@@ -189,7 +189,8 @@ def test_the_other_cell_rows_are_counted_from_the_replays(seed, trained, step, r
 
 PLUG_LEGACY = RESULTS.parent / "plug_legacy_lterm50"
 PLUG_LEGACY_SEEDS = range(40, 47)  # the page's AutoSERL runs in DESIGN.md's cell
-SERL_SEEDS = (40, 43, 45, 46)  # the page's SERL runs with the one demo
+SERL_SEEDS = (40, 41, 43, 45, 46)  # the page's SERL runs with the one demo
+IV_DEMO_BUFFER_SEEDS = (41, 44, 46)  # the ablation runs of docs/results/iv_demo_buffer
 
 
 @pytest.mark.parametrize("task, seed", [*[("plug", seed) for seed in PLUG_LEGACY_SEEDS],
@@ -212,10 +213,22 @@ def test_the_legacy_pages_count_their_default_cell_replays(task, seed):
     *[(str(seed), f"plug_seed{seed}_avx512_5000_legacy_lterm50") for seed in PLUG_LEGACY_SEEDS],
     *[(f"{seed} (SERL)", f"serl1_plug_seed{seed}_avx512_5000_legacy") for seed in SERL_SEEDS]])
 def test_the_plug_legacy_page_quotes_its_failures(label, run_name):
-    # docs/results/plug_legacy_lterm50: the last two evaluations' failures table (a subset of
-    # `autoserl failures`'s columns), the AutoSERL runs and the SERL runs
-    page = (PLUG_LEGACY / "README.md").read_text()
-    for line in run_failures(PLUG_LEGACY / run_name).lines(markdown=True)[-2:]:
+    # docs/results/plug_legacy_lterm50: the AutoSERL runs and the SERL runs
+    _assert_quotes_last_failures(PLUG_LEGACY, label, PLUG_LEGACY / run_name)
+
+
+@pytest.mark.parametrize("seed", IV_DEMO_BUFFER_SEEDS)
+def test_the_demo_buffer_page_quotes_its_failures(seed):
+    page_dir = RESULTS.parent / "iv_demo_buffer"
+    _assert_quotes_last_failures(page_dir, str(seed),
+                                 page_dir / f"plug_seed{seed}_avx512_5000_legacy_nodemoiv")
+
+
+def _assert_quotes_last_failures(page_dir: Path, label: str, run: Path) -> None:
+    """The page's failures table (a subset of `autoserl failures`'s columns) has the run's last
+    two evaluations, under ``label``."""
+    page = (page_dir / "README.md").read_text()
+    for line in run_failures(run).lines(markdown=True)[-2:]:
         step, failed, offset, near, _, clutter, still, _ = table_cells(line)
         assert (f"| {label} | {int(step):,} | {failed.split(' of ')[0]} | {offset} | {near} "
                 f"| {clutter} | {still} |") in page, line

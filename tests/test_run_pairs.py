@@ -64,17 +64,30 @@ def test_runs_of_one_group_only_print_no_pairs():
     assert paired_groups(runs) == [] and paired_lines(runs) == []
 
 
-def test_the_page_quotes_the_comparison_its_runs_give():
-    # the page's `autoserl summary` command, run in its folder, prints the paired block it quotes
-    page = (PAGE / "README.md").read_text()
+def _page_pairs(page_dir: Path) -> list:
+    """The runs a results page's ``autoserl summary ... --budget 5000`` names (run in its folder)
+    once the page is checked to quote the paired blocks they give."""
+    page = (page_dir / "README.md").read_text()
     words = page.split("`autoserl summary ")[1].split("`")[0].split()
     assert words[-2:] == ["--budget", "5000"]
-    runs = _runs(*words[:-2])
+    runs = [summarize_run(page_dir / name, budget=5000) for name in words[:-2]]
     block = "\n".join(paired_lines(runs))
     assert f"```\n{block}\n```" in page
+    return runs
+
+
+def test_the_page_quotes_the_comparison_its_runs_give():
+    runs = _page_pairs(PAGE)
     serl = next(p for p in paired_groups(runs) if p.b.method == "serl"
                 and "env_options.imperfections" not in p.differs)
     assert [p.seed for p in serl.pairs] == sorted(r.seed for r in runs if r.method == "serl")
+
+
+def test_the_demo_buffer_page_pairs_each_ablation_run_with_its_seeds_autoserl_run():
+    runs = _page_pairs(PAGE.parent / "iv_demo_buffer")
+    ablation = next(p for p in paired_groups(runs) if p.differs == ["interventions.demo_buffer"])
+    ablated = sorted(r.seed for r in runs if r.settings.get("interventions.demo_buffer") == "false")
+    assert [p.seed for p in ablation.pairs] == ablated == [41, 44, 46]
 
 
 def test_the_command_prints_the_paired_block():
