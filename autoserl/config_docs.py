@@ -11,10 +11,13 @@ docs never drift apart.
 from __future__ import annotations
 
 import ast
+import functools
 import inspect
 import re
 import textwrap
+from collections.abc import Mapping
 from dataclasses import fields
+from types import MappingProxyType
 
 _ARG_LINE = re.compile(r"^(\w+):\s*(.*)$")
 _ABBREVIATIONS = ("e.g.", "i.e.", "cf.", "vs.")
@@ -64,12 +67,15 @@ def _attribute_docstrings(cls) -> dict[str, str]:
     return docs
 
 
-def field_docs(cls) -> dict[str, str]:
-    """Each documented field of the dataclass ``cls`` and its text, whitespace collapsed."""
+@functools.cache  # a parser asks once per flag; reading the class's source each time is slow
+def field_docs(cls) -> Mapping[str, str]:
+    """Each documented field of the dataclass ``cls`` and its text, whitespace collapsed
+    (read-only: the mapping is shared between callers)."""
     docs = _args_section(cls.__doc__ or "")
     docs.update(_attribute_docstrings(cls))
     known = {f.name for f in fields(cls)}
-    return {name: " ".join(text.split()) for name, text in docs.items() if name in known}
+    return MappingProxyType({name: " ".join(text.split()) for name, text in docs.items()
+                             if name in known})
 
 
 def first_sentence(text: str) -> str:
