@@ -577,8 +577,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "summary", help="what runs came to: evaluations, first 50/50, held after it, termination",
         description=("Reads each run directory's CSV logs and prints its evaluations, the first "
                      "full success, whether every later evaluation kept --hold, when "
-                     "intervention termination fired and the training episodes won after it; "
-                     "for several runs, how many of each task and method did each, and for "
+                     "intervention termination fired and the training episodes won after it, "
+                     "the interventions' steps and, with a step log, who acted on the rewarded "
+                     "steps; for several runs, how many of each task and method did each, and for "
                      "two groups of one task that share seeds, which was ahead seed by seed "
                      "(with a sign test). "
                      "See autoserl.run_summary."))
