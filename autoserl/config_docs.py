@@ -3,9 +3,8 @@
 The configs document their fields in one of two ways: an ``Args:`` section in the class
 docstring (:class:`~autoserl.trainer.TrainConfig`,
 :class:`~autoserl.intervention.InterventionConfig`) or a string literal under each field
-(:class:`~autoserl.learner.SACConfig`). ``autoserl train
---help`` shows the first sentence of either next to every flag, so a flag's help and the API
-docs never drift apart.
+(:class:`~autoserl.learner.SACConfig`). ``autoserl train --help`` shows the first sentence of
+either next to every flag, so a flag's help and the API docs never drift apart.
 """
 
 from __future__ import annotations

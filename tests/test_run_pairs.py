@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from page_tables import summary_command_runs
 
 from autoserl.run_pairs import paired_groups, paired_lines, sign_test
 from autoserl.run_summary import summarize_run
@@ -67,12 +68,9 @@ def test_runs_of_one_group_only_print_no_pairs():
 def _page_pairs(page_dir: Path) -> list:
     """The runs a results page's ``autoserl summary ... --budget 5000`` names (run in its folder)
     once the page is checked to quote the paired blocks they give."""
-    page = (page_dir / "README.md").read_text()
-    words = page.split("`autoserl summary ")[1].split("`")[0].split()
-    assert words[-2:] == ["--budget", "5000"]
-    runs = [summarize_run(page_dir / name, budget=5000) for name in words[:-2]]
+    runs = [summarize_run(run, budget=5000) for run in summary_command_runs(page_dir)]
     block = "\n".join(paired_lines(runs))
-    assert f"```\n{block}\n```" in page
+    assert f"```\n{block}\n```" in (page_dir / "README.md").read_text()
     return runs
 
 

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from page_tables import summary_command_runs
 
 from autoserl.run_compare import compare_runs
 from autoserl.run_summary import group_totals, summarize_run, totals_lines
@@ -302,9 +303,7 @@ def _page_summary(page_dir: Path) -> tuple[list[Path], str]:
     """The run directories a results page's ``autoserl summary ... --budget 5000`` command names
     (run in the page's folder) and the totals block they give."""
     page = (page_dir / "README.md").read_text()
-    words = page.split("`autoserl summary ")[1].split("`")[0].split()
-    assert words[-2:] == ["--budget", "5000"], words
-    runs = [page_dir / r for r in words[:-2]]
+    runs = summary_command_runs(page_dir)
     assert all((r / "episodes.csv").is_file() for r in runs)
     block = "\n".join(totals_lines([summarize_run(r, budget=5000) for r in runs]))
     assert f"```\n{block}\n```" in page
