@@ -190,7 +190,7 @@ def test_the_other_cell_rows_are_counted_from_the_replays(seed, trained, step, r
 PLUG_LEGACY = RESULTS.parent / "plug_legacy_lterm50"
 PLUG_LEGACY_SEEDS = range(40, 47)  # the page's AutoSERL runs in DESIGN.md's cell
 SERL_SEEDS = (40, 41, 43, 45, 46)  # the page's SERL runs with the one demo
-IV_DEMO_BUFFER_SEEDS = (41, 44, 46)  # the ablation runs of docs/results/iv_demo_buffer
+IV_DEMO_BUFFER_SEEDS = range(40, 47)  # the ablation runs of docs/results/iv_demo_buffer
 
 
 @pytest.mark.parametrize("task, seed", [*[("plug", seed) for seed in PLUG_LEGACY_SEEDS],

@@ -85,7 +85,7 @@ def test_the_demo_buffer_page_pairs_each_ablation_run_with_its_seeds_autoserl_ru
     runs = _page_pairs(PAGE.parent / "iv_demo_buffer")
     ablation = next(p for p in paired_groups(runs) if p.differs == ["interventions.demo_buffer"])
     ablated = sorted(r.seed for r in runs if r.settings.get("interventions.demo_buffer") == "false")
-    assert [p.seed for p in ablation.pairs] == ablated == [41, 44, 46]
+    assert [p.seed for p in ablation.pairs] == ablated == list(range(40, 47))
 
 
 def test_the_command_prints_the_paired_block():

@@ -357,12 +357,14 @@ SETTINGS_PAGES = {
         "plug_insertion, serl: 5 runs (seeds 40, 41, 43, 45, 46)",
         "full success      2 of 5 (at steps 4059, 5000)",
         "within 5000       2 of 5; best 50/50 (seed 45, step 4059)"]),
-    # plug seeds 41, 44, 46 with the intervention steps kept out of the demo buffer, beside their
-    # runs with both buffers and SERL's seeds 41 and 46
-    "iv_demo_buffer": (8, [
-        "(interventions.demo_buffer false): 3 runs (seeds 41, 44, 46)",
-        "within 5000       0 of 3; best 49/50 (seed 41, step 5000)",
-        "(interventions.demo_buffer true): 3 runs (seeds 41, 44, 46)"]),
+    # plug seeds 40-46 with the intervention steps kept out of the demo buffer, beside their runs
+    # with both buffers and SERL's seeds 40, 41, 43, 45, 46
+    "iv_demo_buffer": (19, [
+        "(interventions.demo_buffer false): 7 runs (seeds 40, 41, 42, 43, 44, 45, 46)",
+        "full success      2 of 7 (at steps 3018, 4011)",
+        "within 5000       2 of 7; best 50/50 (seed 45, step 3018)",
+        "(interventions.demo_buffer true): 7 runs (seeds 40, 41, 42, 43, 44, 45, 46)",
+        "within 5000       1 of 7; best 50/50 (seed 43, step 4014)"]),
     # the state normalizer's floor at 0.001 beside the default 0.01, seeds 50 and 51
     "usb_nopcm_normfloor": (4, [
         "(sac.state_norm_min_std 0.001): 2 runs (seeds 50, 51)",
