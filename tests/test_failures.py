@@ -191,6 +191,7 @@ PLUG_LEGACY = RESULTS.parent / "plug_legacy_lterm50"
 PLUG_LEGACY_SEEDS = range(40, 47)  # the page's AutoSERL runs in DESIGN.md's cell
 SERL_SEEDS = (40, 41, 43, 45, 46)  # the page's SERL runs with the one demo
 IV_DEMO_BUFFER_SEEDS = range(40, 47)  # the ablation runs of docs/results/iv_demo_buffer
+USB_IV_DEMO_BUFFER_SEEDS = range(50, 54)  # and of docs/results/usb_iv_demo_buffer
 
 
 @pytest.mark.parametrize("task, seed", [*[("plug", seed) for seed in PLUG_LEGACY_SEEDS],
@@ -222,6 +223,13 @@ def test_the_demo_buffer_page_quotes_its_failures(seed):
     page_dir = RESULTS.parent / "iv_demo_buffer"
     _assert_quotes_last_failures(page_dir, str(seed),
                                  page_dir / f"plug_seed{seed}_avx512_5000_legacy_nodemoiv")
+
+
+@pytest.mark.parametrize("seed", USB_IV_DEMO_BUFFER_SEEDS)
+def test_the_usb_demo_buffer_page_quotes_its_failures(seed):
+    page_dir = RESULTS.parent / "usb_iv_demo_buffer"
+    _assert_quotes_last_failures(page_dir, str(seed),
+                                 page_dir / f"usb_seed{seed}_avx512_5000_legacy_nodemoiv")
 
 
 def _assert_quotes_last_failures(page_dir: Path, label: str, run: Path) -> None:

@@ -88,6 +88,16 @@ def test_the_demo_buffer_page_pairs_each_ablation_run_with_its_seeds_autoserl_ru
     assert [p.seed for p in ablation.pairs] == ablated == list(range(40, 47))
 
 
+def test_the_usb_demo_buffer_page_pairs_each_ablation_run_with_its_seeds_autoserl_run():
+    # the runs with both buffers went on past 5,000 steps on seeds 52 and 53; --budget 5000 pairs
+    # their best within it
+    runs = _page_pairs(PAGE.parent / "usb_iv_demo_buffer")
+    [ablation] = paired_groups(runs)
+    assert ablation.differs == ["interventions.demo_buffer"]
+    ablated = sorted(r.seed for r in runs if r.settings.get("interventions.demo_buffer") == "false")
+    assert [p.seed for p in ablation.pairs] == ablated == list(range(50, 54))
+
+
 def test_the_command_prints_the_paired_block():
     out = subprocess.run(
         [BIN / "autoserl", "summary", PAGE / "plug_seed45_avx512_5000_legacy_lterm50",

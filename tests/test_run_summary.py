@@ -365,6 +365,14 @@ SETTINGS_PAGES = {
         "within 5000       2 of 7; best 50/50 (seed 45, step 3018)",
         "(interventions.demo_buffer true): 7 runs (seeds 40, 41, 42, 43, 44, 45, 46)",
         "within 5000       1 of 7; best 50/50 (seed 43, step 4014)"]),
+    # the same ablation on USB seeds 50-53 beside their runs with both buffers; seeds 52 and 53
+    # of those went on past 5,000 steps
+    "usb_iv_demo_buffer": (8, [
+        "(interventions.demo_buffer false): 4 runs (seeds 50, 51, 52, 53)",
+        "within 5000       1 of 4; best 50/50 (seed 51, step 5000)",
+        "(interventions.demo_buffer true): 4 runs (seeds 50, 51, 52, 53)",
+        "full success      2 of 4 (at steps 6006, 6040)",
+        "within 5000       0 of 4; best 43/50 (seed 51, step 5000)"]),
     # the state normalizer's floor at 0.001 beside the default 0.01, seeds 50 and 51
     "usb_nopcm_normfloor": (4, [
         "(sac.state_norm_min_std 0.001): 2 runs (seeds 50, 51)",

@@ -228,7 +228,7 @@ def test_the_report_renders_every_table_and_figure_in_a_headless_browser(suite_f
              " [i.id, i.complete && i.naturalWidth > 0])}));});</script>")
     page.write_text(out["html"].read_text().replace("</body>", probe + "</body>"))
     chromium = shutil.which("chromium")
-    assert chromium, "Chromium is needed for this test: scripts/setup.sh installs it"
+    assert chromium, "Chromium is needed for this test: scripts/test.sh installs it"
     dom = subprocess.run(
         [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
