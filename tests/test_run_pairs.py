@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 from page_tables import summary_command_runs
 
+from autoserl.plots import read_rows
 from autoserl.run_pairs import paired_groups, paired_lines, sign_test
 from autoserl.run_summary import summarize_run
 
@@ -97,6 +98,37 @@ def test_the_usb_demo_buffer_page_pairs_each_ablation_run_with_its_seeds_autoser
     ablated = sorted(r.seed for r in runs if r.settings.get("interventions.demo_buffer") == "false")
     assert [p.seed for p in ablation.pairs] == ablated == list(range(50, 54))
 
+
+
+@pytest.mark.parametrize("seed", [51, 53])
+def test_the_usb_demo_buffer_page_runs_on_are_the_budget_runs_row_for_row(seed):
+    # seeds 51 and 53 were run again to 7,000 steps from step 0: the same steps, and the same
+    # evaluations except the one near 5,000 (the shorter run evaluates at its last step)
+    page_dir = PAGE.parent / "usb_iv_demo_buffer"
+    short, long = (page_dir / f"usb_seed{seed}_avx512_{n}_legacy_nodemoiv" for n in (5000, 7000))
+    steps = [(run / "steps.csv").read_text().splitlines() for run in (short, long)]
+    assert len(steps[0]) == 5001 and steps[1][:5001] == steps[0] and len(steps[1]) == 7001
+    # every column but the wall time
+    evaluations = [[{k: v for k, v in row.items() if k != "wall_time"}
+                    for row in read_rows(run / "evaluations.csv")] for run in (short, long)]
+    assert evaluations[1][:-3] == evaluations[0][:-1]
+    assert evaluations[0][-1]["step"] == "5000" and int(evaluations[1][-3]["step"]) > 5000
+
+
+def test_the_usb_demo_buffer_page_quotes_the_runs_past_the_budget():
+    page_dir = PAGE.parent / "usb_iv_demo_buffer"
+    page = (page_dir / "README.md").read_text()
+    for seed in (51, 53):
+        name = f"usb_seed{seed}_avx512_7000_legacy_nodemoiv"
+        header, *lines = summarize_run(page_dir / name).lines()
+        assert f"\n{name}: usb_insertion, autoserl, seed {seed}, logged to step 7000\n" in page
+        for line in lines:
+            assert f"\n{line}\n" in page, line
+    runs = [summarize_run(page_dir / name) for name in (
+        "../usb_legacy_lterm50/usb_seed53_avx512_7000_legacy_lterm50",
+        "usb_seed53_avx512_7000_legacy_nodemoiv")]
+    pair = next(line for line in paired_lines(runs) if line.startswith("  seed 53"))
+    assert f"`{pair.strip()}`" in page
 
 def test_the_command_prints_the_paired_block():
     out = subprocess.run(
