@@ -232,12 +232,12 @@ def test_the_usb_demo_buffer_page_quotes_its_failures(seed):
                                  page_dir / f"usb_seed{seed}_avx512_5000_legacy_nodemoiv")
 
 
-
 @pytest.mark.parametrize("seed", [51, 53])
 def test_the_usb_demo_buffer_page_quotes_the_failures_past_the_budget(seed):
     page_dir = RESULTS.parent / "usb_iv_demo_buffer"
     _assert_quotes_last_failures(page_dir, str(seed),
                                  page_dir / f"usb_seed{seed}_avx512_7000_legacy_nodemoiv")
+
 
 def _assert_quotes_last_failures(page_dir: Path, label: str, run: Path) -> None:
     """The page's failures table (a subset of `autoserl failures`'s columns) has the run's last

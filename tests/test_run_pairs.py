@@ -14,6 +14,7 @@ from autoserl.run_pairs import paired_groups, paired_lines, sign_test
 from autoserl.run_summary import summarize_run
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "results" / "plug_legacy_lterm50"
+USB_PAGE = PAGE.parent / "usb_iv_demo_buffer"
 BIN = Path(sys.executable).parent
 
 
@@ -92,20 +93,18 @@ def test_the_demo_buffer_page_pairs_each_ablation_run_with_its_seeds_autoserl_ru
 def test_the_usb_demo_buffer_page_pairs_each_ablation_run_with_its_seeds_autoserl_run():
     # the runs with both buffers went on past 5,000 steps on seeds 52 and 53; --budget 5000 pairs
     # their best within it
-    runs = _page_pairs(PAGE.parent / "usb_iv_demo_buffer")
+    runs = _page_pairs(USB_PAGE)
     [ablation] = paired_groups(runs)
     assert ablation.differs == ["interventions.demo_buffer"]
     ablated = sorted(r.seed for r in runs if r.settings.get("interventions.demo_buffer") == "false")
     assert [p.seed for p in ablation.pairs] == ablated == list(range(50, 54))
 
 
-
 @pytest.mark.parametrize("seed", [51, 53])
 def test_the_usb_demo_buffer_page_runs_on_are_the_budget_runs_row_for_row(seed):
     # seeds 51 and 53 were run again to 7,000 steps from step 0: the same steps, and the same
     # evaluations except the one near 5,000 (the shorter run evaluates at its last step)
-    page_dir = PAGE.parent / "usb_iv_demo_buffer"
-    short, long = (page_dir / f"usb_seed{seed}_avx512_{n}_legacy_nodemoiv" for n in (5000, 7000))
+    short, long = (USB_PAGE / f"usb_seed{seed}_avx512_{n}_legacy_nodemoiv" for n in (5000, 7000))
     steps = [(run / "steps.csv").read_text().splitlines() for run in (short, long)]
     assert len(steps[0]) == 5001 and steps[1][:5001] == steps[0] and len(steps[1]) == 7001
     # every column but the wall time
@@ -116,19 +115,19 @@ def test_the_usb_demo_buffer_page_runs_on_are_the_budget_runs_row_for_row(seed):
 
 
 def test_the_usb_demo_buffer_page_quotes_the_runs_past_the_budget():
-    page_dir = PAGE.parent / "usb_iv_demo_buffer"
-    page = (page_dir / "README.md").read_text()
+    page = (USB_PAGE / "README.md").read_text()
     for seed in (51, 53):
         name = f"usb_seed{seed}_avx512_7000_legacy_nodemoiv"
-        header, *lines = summarize_run(page_dir / name).lines()
+        _, *lines = summarize_run(USB_PAGE / name).lines()
         assert f"\n{name}: usb_insertion, autoserl, seed {seed}, logged to step 7000\n" in page
         for line in lines:
             assert f"\n{line}\n" in page, line
-    runs = [summarize_run(page_dir / name) for name in (
+    runs = [summarize_run(USB_PAGE / name) for name in (
         "../usb_legacy_lterm50/usb_seed53_avx512_7000_legacy_lterm50",
         "usb_seed53_avx512_7000_legacy_nodemoiv")]
     pair = next(line for line in paired_lines(runs) if line.startswith("  seed 53"))
     assert f"`{pair.strip()}`" in page
+
 
 def test_the_command_prints_the_paired_block():
     out = subprocess.run(
